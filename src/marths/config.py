@@ -12,7 +12,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from .errors import ConfigError
 
@@ -21,9 +21,15 @@ INF = math.inf
 
 @dataclass(frozen=True)
 class Key:
-    """One configuration key: type, default, allowed range or choices, unit and meaning."""
+    """One configuration key: type, default, allowed range or choices, unit and meaning.
 
-    kind: str                     # "float", "int", "bool", "str", "band"
+    Kinds: ``float``, ``int``, ``bool``, ``str``, ``band`` ([low, high] in Hz), ``list`` (numbers, each in the range,
+    ``length`` of them when set), ``strlist`` (strings), ``matrix`` (rows of numbers, rectangular), ``table`` (a
+    TOML table) and ``any`` (any TOML value). ``validate(value, key_name)`` may check and convert further (raise
+    :class:`ConfigError`). ``registry`` names a kind of :mod:`marths.registry` whose names are the choices.
+    """
+
+    kind: str
     default: Any
     doc: str
     lo: float | None = None
@@ -32,10 +38,21 @@ class Key:
     hi_open: bool = False
     choices: tuple | None = None
     optional: bool = False        # None allowed (meaning: derive it)
+    length: int | None = None     # list: required number of entries
+    validate: Callable | None = None
+    registry: str | None = None   # choices are the names registered for this kind
+
+    def allowed(self) -> tuple | None:
+        if self.registry:
+            from . import registry
+
+            return registry.names(self.registry)
+        return self.choices
 
     def range_text(self) -> str:
-        if self.choices:
-            return "one of " + ", ".join(str(c) for c in self.choices)
+        choices = self.allowed()
+        if choices:
+            return "one of " + ", ".join(str(c) for c in choices)
         if self.lo is None and self.hi is None:
             return ""
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -181,9 +198,25 @@ def defaults() -> dict[str, dict[str, Any]]:
     return {sec: {k: copy.deepcopy(key.default) for k, key in keys.items()} for sec, keys in SCHEMA.items()}
 
 
-def _check(section: str, name: str, value: Any, where: str) -> Any:
-    key = SCHEMA[section][name]
-    full = f"{where}{section}.{name}"
+def _number(value, full: str, key: Key, what: str = "a number") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{full} = {value!r} must be {what}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{full} = {value} must be finite" + (f" (allowed {key.range_text()})"
+                                                                  if key.range_text() else ""))
+    return value
+
+
+def _in_range(value: float, full: str, key: Key) -> None:
+    lo_bad = key.lo is not None and (value <= key.lo if key.lo_open else value < key.lo)
+    hi_bad = key.hi is not None and (value >= key.hi if key.hi_open else value > key.hi)
+    if lo_bad or hi_bad:
+        raise ConfigError(f"{full} = {value:g} is out of range {key.range_text()}")
+
+
+def check_value(key: Key, value: Any, full: str) -> Any:
+    """Validate ``value`` for ``key`` (named ``full`` in messages); returns the cleaned value."""
     if value is None:
         if key.optional:
             return None
@@ -192,38 +225,105 @@ def _check(section: str, name: str, value: Any, where: str) -> Any:
     if kind == "bool":
         if not isinstance(value, bool):
             raise ConfigError(f"{full} = {value!r} must be true or false")
-        return value
-    if kind == "str":
+    elif kind == "str":
         if not isinstance(value, str):
             raise ConfigError(f"{full} = {value!r} must be a string")
-        if key.choices and value not in key.choices:
+        choices = key.allowed()
+        if choices and value not in choices:
             raise ConfigError(f"{full} = '{value}' is not allowed ({key.range_text()})")
-        return value
-    if kind == "band":
+    elif kind == "band":
         if (not isinstance(value, (list, tuple)) or len(value) != 2
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
             raise ConfigError(f"{full} = {value!r} must be two numbers [low, high] in Hz")
         lo, hi = float(value[0]), float(value[1])
         if not (key.lo < lo < hi <= key.hi):
             raise ConfigError(f"{full} = [{lo:g}, {hi:g}] is out of range (need {key.lo:g} < low < high <= {key.hi:g})")
-        return [lo, hi]
-    if kind == "int":
+        value = [lo, hi]
+    elif kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
                 raise ConfigError(f"{full} = {value!r} must be an integer")
+        _in_range(value, full, key)
     elif kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{full} = {value!r} must be a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{full} = {value} must be finite (allowed {key.range_text()})")
-    lo_bad = key.lo is not None and (value <= key.lo if key.lo_open else value < key.lo)
-    hi_bad = key.hi is not None and (value >= key.hi if key.hi_open else value > key.hi)
-    if lo_bad or hi_bad:
-        raise ConfigError(f"{full} = {value:g} is out of range {key.range_text()}")
+        value = _number(value, full, key)
+        _in_range(value, full, key)
+    elif kind == "list":
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{full} = {value!r} must be a list of numbers")
+        if key.length is not None and len(value) != key.length:
+            raise ConfigError(f"{full} has {len(value)} entries, {key.length} are needed")
+        value = [_number(v, full, key, "a list of numbers") for v in value]
+        for v in value:
+            _in_range(v, full, key)
+    elif kind == "strlist":
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{full} = {value!r} must be a list of strings")
+        if key.length is not None and len(value) != key.length:
+            raise ConfigError(f"{full} has {len(value)} entries, {key.length} are needed")
+        value = list(value)
+    elif kind == "matrix":
+        if (not isinstance(value, (list, tuple)) or not value
+                or not all(isinstance(r, (list, tuple)) for r in value)):
+            raise ConfigError(f"{full} must be a matrix: a list of rows, each a list of numbers")
+        if len({len(r) for r in value}) != 1:
+            raise ConfigError(f"{full} must be rectangular (rows of {sorted({len(r) for r in value})} entries)")
+        value = [[_number(v, full, key, "a matrix of numbers") for v in r] for r in value]
+    elif kind == "table":
+        if not isinstance(value, dict):
+            raise ConfigError(f"{full} must be a table")
+        value = copy.deepcopy(value)
+    elif kind != "any":
+        raise ConfigError(f"{full}: key kind '{kind}' is unknown")
+    if key.validate is not None:
+        value = key.validate(value, full)
     return value
+
+
+def _check(section: str, name: str, value: Any, where: str) -> Any:
+    return check_value(SCHEMA[section][name], value, f"{where}{section}.{name}")
+
+
+def check_options(keys: dict, values: dict, where: str) -> dict:
+    """Validate a block's option table ``values`` against its ``keys``; returns every key (defaults filled in)."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where} must be a table of keys")
+    out = {}
+    for name, value in values.items():
+        if name not in keys:
+            allowed = ", ".join(keys) if keys else "none"
+            raise ConfigError(f"unknown key '{where}.{name}' (allowed in [{where}]: {allowed})")
+        out[name] = check_value(keys[name], value, f"{where}.{name}")
+    for name, key in keys.items():
+        if name not in out:
+            out[name] = copy.deepcopy(key.default)
+    return out
+
+
+#: sections whose blocks come from the registry: section -> registry kind; a sub-table [section.<name>] holds the
+#: options of the block registered as <name>
+BLOCK_SECTIONS = {"setup": "setup", "plant": "plant", "structure": "substructure", "compensation": "compensator"}
+
+
+def _option_table(section: str, name: str, value: Any, where: str):
+    """[section.name] where name is a registered block of the section's kind: validated with that block's keys."""
+    from . import registry
+
+    kind = BLOCK_SECTIONS.get(section)
+    if kind is None or not isinstance(value, dict) or name not in registry.names(kind):
+        return None
+    entry = registry.get(kind, name)
+    return check_options(entry.keys, value, f"{where}{section}.{name}")
+
+
+def options(cfg: dict, section: str, name: str) -> dict:
+    """The validated option table of block ``name`` in ``section`` (its defaults where the file gives none)."""
+    from . import registry
+
+    entry = registry.get(BLOCK_SECTIONS[section], name)
+    given = cfg[section].get(name)
+    return check_options(entry.keys, given if isinstance(given, dict) else {}, f"{section}.{name}")
 
 
 def merge(cfg: dict, updates: dict, where: str = "") -> dict:
@@ -237,7 +337,17 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
             raise ConfigError(f"{where}[{sec}] must be a table of keys")
         for name, value in keys.items():
             if name not in SCHEMA[sec]:
-                raise ConfigError(f"{where}unknown key '{sec}.{name}' (allowed in [{sec}]: {', '.join(SCHEMA[sec])})")
+                table = _option_table(sec, name, value, where)
+                if table is not None:
+                    cfg[sec][name] = table
+                    continue
+                extra = ""
+                if sec in BLOCK_SECTIONS:
+                    from . import registry
+
+                    extra = f"; option tables: {', '.join(registry.names(BLOCK_SECTIONS[sec]))}"
+                raise ConfigError(f"{where}unknown key '{sec}.{name}' (allowed in [{sec}]: {', '.join(SCHEMA[sec])}"
+                                  f"{extra})")
             cfg[sec][name] = _check(sec, name, value, where)
     return cfg
 

@@ -1,0 +1,184 @@
+"""Named blocks: the built-in and plug-in compensators, plants, setups, substructures and integrators.
+
+A plug-in makes its block selectable by name from TOML and the command line::
+
+    import marths
+
+    def my_factory(options, ctx):            # options: the validated [compensation.my-pi] table; ctx: BuildContext
+        return MyCompensator(ctx.setup.dofs, ctx.dt, **options)
+
+    marths.register_compensator("my-pi", my_factory, keys={"kp": marths.Key("float", 1.0, "gain", 0.0, 1e3)},
+                                doc="my PI compensator")
+
+then ``[compensation] mode = "my-pi"`` with ``[compensation.my-pi] kp = 2.0`` selects it; its keys are validated
+like the built-ins' and ``marths config`` lists it. A package can also register its blocks on installation with
+an entry point in the group ``marths.plugins`` whose object is a callable taking this module::
+
+    [project.entry-points."marths.plugins"]
+    mylab = "mylab.marths_plugin:register"      # def register(registry): registry.register_plant(...)
+
+Factories by kind (``ctx`` is a :class:`BuildContext`):
+
+* setup: ``factory(options, ctx) -> Setup``
+* plant: ``factory(options, ctx) -> Plant`` (``ctx.setup`` is built)
+* substructure: ``factory(options, ctx) -> Substructure`` (``ctx.setup`` is built)
+* compensator: ``factory(options, ctx) -> (Compensator, info dict)`` or a Compensator (``ctx.setup``, ``ctx.plant``
+  are built; ``ctx.design_plant`` is the plant model to design on)
+* integrator: ``factory(model, dt, **params) -> Integrator`` (a subclass of
+  :class:`marths.substructure.integrators.Integrator`, or any object with its interface)
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .errors import ConfigError
+
+KINDS = ("setup", "plant", "substructure", "compensator", "integrator")
+#: the configuration section whose selector key picks each kind, and that key
+SELECTORS = {"setup": ("setup", "kind"), "plant": ("plant", "model"), "substructure": ("structure", "model"),
+             "compensator": ("compensation", "mode"), "integrator": ("structure", "integrator")}
+
+
+@dataclass
+class Entry:
+    """One registered block: its factory, the keys of its option table, a one-line description, where it is from."""
+
+    kind: str
+    name: str
+    factory: Callable
+    keys: dict = field(default_factory=dict)
+    doc: str = ""
+    origin: str = "built-in"
+
+
+@dataclass
+class BuildContext:
+    """What a factory may use: the whole validated configuration and the blocks built before it."""
+
+    config: dict
+    dt: float
+    setup: Any = None
+    plant: Any = None
+    design_plant: Any = None
+    ground: Any = None
+    info: dict = field(default_factory=dict)
+
+
+_REGISTRY: dict[str, dict[str, Entry]] = {k: {} for k in KINDS}
+_BUILTINS_LOADED = False
+_PLUGINS_LOADED = False
+PLUGIN_ERRORS: list[str] = []
+
+
+def _origin(factory) -> str:
+    mod = getattr(factory, "__module__", "") or ""
+    return "built-in" if mod.startswith("marths.") else (mod or "plug-in")
+
+
+def register(kind: str, name: str, factory: Callable, *, keys: dict | None = None, doc: str = "",
+             replace: bool = False) -> Entry:
+    """Register ``factory`` under ``name`` for ``kind`` (one of :data:`KINDS`)."""
+    if kind not in KINDS:
+        raise ConfigError(f"registry kind '{kind}' is unknown ({', '.join(KINDS)})")
+    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
+        raise ConfigError(f"{kind} name {name!r} must be a non-empty string without spaces")
+    if not callable(factory):
+        raise ConfigError(f"{kind} '{name}': the factory must be callable")
+    table = _REGISTRY[kind]
+    if name in table and not replace and table[name].factory is not factory:
+        raise ConfigError(f"{kind} '{name}' is already registered (by {table[name].origin}); pass replace=True")
+    from .config import Key  # noqa: F401  (keys are config.Key objects)
+
+    for k, v in (keys or {}).items():
+        if type(v).__name__ != "Key":
+            raise ConfigError(f"{kind} '{name}': option '{k}' must be a marths.Key")
+    entry = Entry(kind, name, factory, dict(keys or {}), doc, _origin(factory))
+    table[name] = entry
+    return entry
+
+
+def register_compensator(name, factory, **kw) -> Entry:
+    """Register a compensator factory ``factory(options, ctx)``; see the module docstring."""
+    return register("compensator", name, factory, **kw)
+
+
+def register_plant(name, factory, **kw) -> Entry:
+    """Register a plant factory ``factory(options, ctx)``."""
+    return register("plant", name, factory, **kw)
+
+
+def register_setup(name, factory, **kw) -> Entry:
+    """Register a setup factory ``factory(options, ctx)``."""
+    return register("setup", name, factory, **kw)
+
+
+def register_substructure(name, factory, **kw) -> Entry:
+    """Register a substructure factory ``factory(options, ctx)``."""
+    return register("substructure", name, factory, **kw)
+
+
+def register_integrator(name, factory, **kw) -> Entry:
+    """Register an integrator: a class or factory called as ``factory(model, dt, **params)``."""
+    return register("integrator", name, factory, **kw)
+
+
+def unregister(kind: str, name: str) -> None:
+    """Remove a registered block (tests, interactive sessions)."""
+    _ensure()
+    _REGISTRY[kind].pop(name, None)
+
+
+def _ensure() -> None:
+    global _BUILTINS_LOADED, _PLUGINS_LOADED
+    if not _BUILTINS_LOADED:
+        _BUILTINS_LOADED = True
+        from . import builtins  # noqa: F401  registers the built-in blocks
+    if not _PLUGINS_LOADED:
+        _PLUGINS_LOADED = True
+        load_plugins()
+
+
+def load_plugins() -> list[str]:
+    """Call every entry point of the group ``marths.plugins`` (once); a broken plug-in is reported, not fatal."""
+    from importlib import metadata
+
+    loaded = []
+    try:
+        eps = metadata.entry_points(group="marths.plugins")
+    except Exception:  # pragma: no cover - broken metadata
+        return loaded
+    for ep in eps:
+        try:
+            obj = ep.load()
+            if callable(obj):
+                obj(sys.modules[__name__])
+            loaded.append(ep.name)
+        except Exception as exc:
+            msg = f"plug-in '{ep.name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
+            PLUGIN_ERRORS.append(msg)
+            sys.stderr.write(f"marths: warning: {msg}\n")
+    return loaded
+
+
+def names(kind: str) -> tuple[str, ...]:
+    """Registered names of ``kind``, built-ins first."""
+    _ensure()
+    return tuple(_REGISTRY[kind])
+
+
+def get(kind: str, name: str) -> Entry:
+    """The entry ``name`` of ``kind``; an unknown name is refused with the names that are registered."""
+    _ensure()
+    table = _REGISTRY[kind]
+    if name not in table:
+        sec, key = SELECTORS[kind]
+        raise ConfigError(f"{sec}.{key} = '{name}' is not allowed (one of {', '.join(table)})")
+    return table[name]
+
+
+def entries(kind: str) -> list[Entry]:
+    _ensure()
+    return list(_REGISTRY[kind].values())
