@@ -11,11 +11,12 @@ from marths.errors import ConfigError, InterlockError
 from marths.plant import NoiseLevels, VirtualLBCB, load_actuator_models
 from marths.platform import load_preset
 from marths.platform.calibration import (DEFAULT_AMPLITUDES, GeometricErrors, command_calibration, fit_affine,
-                                         hold_mask, load_calibration, measurement_calibration, perturb_platform,
-                                         ramp_hold_trajectory, reference_instrument, save_calibration)
+                                         hold_mask, measurement_calibration, perturb_platform, ramp_hold_trajectory,
+                                         reference_instrument)
 from marths.platform.transforms import CartesianTransforms
 from marths.procedures.calibration import (SensorGainPlant, build_rig, error_summary, ramp_hold_pass,
                                            run_calibration)
+from marths.store.calibration import load_calibration, save_calibration
 from marths.substructure.prescribed import PrescribedMotion
 
 DEG = np.pi / 180.0

@@ -19,11 +19,15 @@ from scipy import signal
 
 from marths import sysid
 from marths.control import design
+from marths.control.compensators import controller_compensator
 from marths.errors import ConfigError, DesignError
 from marths.plant import load_actuator_models
 from marths.platform import load_preset
 from marths.procedures import identification as ident
+from marths.procedures.design import design_from_sysid
 from marths.procedures.hybrid_test import build_plant
+from marths.store.controller import load_controller
+from marths.store.sysid import read_sysid
 
 DT = 1e-3
 FS = 1.0 / DT
@@ -397,7 +401,7 @@ def test_identification_file_and_figures(identified):
     assert set(r.summary["fit"]) == {"max_mag_error_db", "max_phase_error_deg"}
     json.dumps(r.summary)
     json.dumps(r.report)
-    s = ident.read_sysid(r.output)
+    s = read_sysid(r.output)
     assert s["summary"] == json.loads(json.dumps(r.summary))
     assert np.allclose(s["H1"], r.H1) and s["keep"] == r.keep
     assert np.allclose(s["model"].A, r.model.A) and s["dt"] == DT
@@ -416,7 +420,7 @@ def test_identification_file_and_figures(identified):
 
 @pytest.fixture(scope="module")
 def designed(identified):
-    return ident.design_from_sysid(identified.output)
+    return design_from_sysid(identified.output)
 
 
 def test_design_from_data(designed, identified):
@@ -433,7 +437,7 @@ def test_design_from_data(designed, identified):
     Kd = sysid.scale_frf(design.polynomial_response(d.coef, f))
     Km = sysid.scale_frf(design.polynomial_response(ff_model.coef, f))
     assert np.max(np.linalg.norm(Kd - Km, 2, axis=(1, 2)) / np.linalg.norm(Km, 2, axis=(1, 2))) < 0.03
-    coef, (A, B, C), meta = ident.load_controller(d.output)
+    coef, (A, B, C), meta = load_controller(d.output)
     assert coef.shape == (6, 6, 4) and np.allclose(coef, d.coef) and meta["dt"] == DT
     assert A.shape == (78, 78) and B.shape == (78, 6) and C.shape == (6, 78)
     assert {p.name for p in d.figures} == {"sysid_controller_sensitivity.png", "sysid_controller_inverse.png"}
@@ -450,12 +454,12 @@ def test_chapter7_with_the_controller_designed_from_data(designed):
     assert npae["ff"] < 3.0 and npae["ff+fb"] < 3.0
     assert npae["none"] > 5 * npae["ff"]
     with pytest.raises(ConfigError, match="dt"):
-        ident.controller_compensator(designed.output, "ff", dt=2e-3)
+        controller_compensator(designed.output, "ff", dt=2e-3)
 
 
 def test_ltr_knob_makes_the_regulator_act(identified):
-    gentle = ident.design_from_sysid(identified.output, write=False)
-    strong = ident.design_from_sysid(identified.output, ltr_q=0.01, write=False)
+    gentle = design_from_sysid(identified.output, write=False)
+    strong = design_from_sysid(identified.output, ltr_q=0.01, write=False)
     f = gentle.sensitivity["f_hz"]
     k = np.argmin(np.abs(f - 1.0))
     assert gentle.sensitivity["S_o"][k] > 0.95
@@ -498,7 +502,7 @@ def test_a_plant_with_a_pure_delay_gets_no_feedforward(tmp_path):
                        store_data=False)
     assert r.truth is None and r.report["truth"] is None
     with pytest.raises(DesignError, match="non-causal beyond the finite-difference approximation"):
-        ident.design_from_sysid(r.output, write=False)
+        design_from_sysid(r.output, write=False)
 
 
 def test_weakly_observable_uz_is_truncated_and_condensed(tmp_path, J):
@@ -517,7 +521,7 @@ def test_weakly_observable_uz_is_truncated_and_condensed(tmp_path, J):
     assert r.mimo.residues.shape == (18, 5, 5)
     assert np.all(r.model.B[:, 2] == 0) and np.all(r.model.C[2] == 0)
     assert np.min(r.multiple_coherence[r.cartesian.band(0.1, 20.0), 2]) < 0.99   # u_z: mostly noise
-    d = ident.design_from_sysid(r.output, write=False)
+    d = design_from_sysid(r.output, write=False)
     assert d.keep == [0, 1, 3, 4, 5] and d.summary["closed_loop_stable"]
     assert np.all(d.coef[2] == 0) and np.all(d.coef[:, 2] == 0)
     assert d.summary["ff_tracking_bandwidth_hz"] > 15.0
@@ -529,14 +533,14 @@ def test_unavailable_plants_and_files_are_refused(tmp_path):
     with pytest.raises(ConfigError, match="not allowed"):
         ident.identify(plant="hardware", write=False)
     with pytest.raises(ConfigError, match="not found"):
-        ident.design_from_sysid(tmp_path / "missing.h5")
+        design_from_sysid(tmp_path / "missing.h5")
     bad = tmp_path / "other.h5"
     with h5py.File(bad, "w") as h5:
         h5.attrs["kind"] = "something else"
     with pytest.raises(ConfigError, match="not an identification file"):
-        ident.design_from_sysid(bad)
+        design_from_sysid(bad)
     with pytest.raises(ConfigError, match="not a controller file"):
-        ident.load_controller(bad)
+        load_controller(bad)
 
 
 # --- the physical plant (servo-hydraulics, rigid platform, stiff rod): issue 6 ---------------------------------------
@@ -611,7 +615,7 @@ def test_inverse_of_the_spectra_is_biased_by_the_incoherent_output(physical):
 
 @pytest.fixture(scope="module")
 def physical_designed(physical):
-    return ident.design_from_sysid(physical.output, figures=False)
+    return design_from_sysid(physical.output, figures=False)
 
 
 def test_physical_design_from_data_is_5x5(physical_designed):

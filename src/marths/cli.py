@@ -340,22 +340,19 @@ def cmd_simulate(args) -> int:
 
 def cmd_capacity(args) -> int:
     """Flow demand against the pump and each servo-valve's capacity (thesis 7.24-7.30) from a recorded run."""
-    from .metrics.capacity import capacity_analysis, plot_capacity
+    from pathlib import Path
+
+    from .metrics.capacity import capacity_analysis
+    from .report.capacity import plot_capacity
     from .store import read_run
 
-    from pathlib import Path as _P
-
-    if not _P(args.run).is_file():
-        raise MarthsError(f"run file '{args.run}' not found")
-    try:
+    try:   # a missing file, another kind of file: one line from read_run (a MarthsError)
         rec = read_run(args.run)
     except (OSError, KeyError) as exc:
         raise MarthsError(f"run file '{args.run}' cannot be read as a marths record ({exc})") from None
     res = capacity_analysis(rec)
     fig = None
     if not args.no_figure:
-        from pathlib import Path
-
         fig = plot_capacity(rec["data"], None, args.figure or str(Path(args.run).with_suffix("")) + "_capacity.png",
                             Path(args.run).stem)
     if args.json:
@@ -394,19 +391,20 @@ def cmd_plant_check(args) -> int:
 
 def cmd_identify(args) -> int:
     """Random multi-input test on the virtual LBCB, FRFs, coherence, fitted models (thesis Chapter 5)."""
-    from .procedures.identification import identify
+    from .procedures.identification import DEFAULT_DURATION, identify
 
     o = {}
     if args.output_dir:
         o["output"] = {"dir": args.output_dir}
+    duration = DEFAULT_DURATION if args.duration is None else args.duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise MarthsError(f"--duration = {duration:g} s is out of range (0, inf)")
     if not args.quiet:
         sys.stderr.write(f"marths {__version__}: identification test on the {args.plant} virtual LBCB "
-                         f"({args.specimen} specimen), {args.duration:g} s of random excitation\n")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise MarthsError(f"--duration = {args.duration:g} s is out of range (0, inf)")
-    kw = {} if args.duration is None else {"duration": args.duration}
-    res = identify(o or None, seed=args.seed, output=args.output, plant=args.plant, specimen=args.specimen,
-                   progress=_Progress(1e-3, enabled=not args.quiet), **kw)
+                         f"({args.specimen} specimen), {duration:g} s of random excitation"
+                         f"{' (the default)' if args.duration is None else ''}\n")
+    res = identify(o or None, duration, seed=args.seed, output=args.output, plant=args.plant, specimen=args.specimen,
+                   progress=_Progress(1e-3, enabled=not args.quiet))
     s = res.summary
     if args.json:
         sys.stdout.write(json.dumps(s) + "\n")
@@ -422,7 +420,7 @@ def cmd_identify(args) -> int:
 
 def cmd_design(args) -> int:
     """Feedforward and LQG designed from identification data (thesis Chapter 6)."""
-    from .procedures.identification import design_from_sysid
+    from .procedures.design import design_from_sysid
 
     res = design_from_sysid(args.sysid, output=args.output, ltr_q=args.ltr_q)
     s = res.summary

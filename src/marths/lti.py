@@ -64,3 +64,30 @@ def zoh(A, B, C, D, dt):
     """Exact discretization for inputs held over each step (zero-order hold)."""
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), dt, method="zoh")
     return Ad, Bd, Cd, Dd
+
+
+def block_diagonal_lti(blocks, dt: float, names=None):
+    """A python-control discrete StateSpace of independent SISO channels, each given as (A, B, C, D) with B a
+    column (or 1-D) and C a row (or 1-D): channel i's input drives only channel i's output."""
+    import control
+
+    A = linalg.block_diag(*[np.atleast_2d(b[0]) for b in blocks])
+    B = linalg.block_diag(*[np.reshape(b[1], (-1, 1)) for b in blocks])
+    C = linalg.block_diag(*[np.reshape(b[2], (1, -1)) for b in blocks])
+    D = np.diag([float(np.asarray(b[3]).ravel()[0]) for b in blocks])
+    kw = {}
+    if names is not None:
+        kw = {"inputs": [f"q_{n}" for n in names], "outputs": [f"s_{n}" for n in names]}
+    return control.ss(A, B, C, D, dt, **kw)
+
+
+def embed(ss: StateSpace, keep, n: int = 6) -> StateSpace:
+    """A model of the kept channels ``keep`` as an n x n StateSpace: the inputs not kept do nothing and the outputs
+    not kept are 0, i.e. (A, B T^T, T C, T D T^T) with T (n x len(keep)) of the kinematic constraint u = T u_bar
+    (5.121). ``ss`` itself when every channel is kept."""
+    keep = list(keep)
+    if len(keep) == n:
+        return ss
+    T = np.zeros((n, len(keep)))
+    T[keep, np.arange(len(keep))] = 1.0
+    return StateSpace(ss.A, ss.B @ T.T, T @ ss.C, T @ ss.D @ T.T, ss.dt)

@@ -39,7 +39,8 @@ import numpy as np
 
 from .errors import RecordError
 
-__all__ = ["BUILTIN_RECORDS", "G_MM_S2", "GroundMotion", "load_record", "prepare_record", "resolve_builtin"]
+__all__ = ["BUILTIN_RECORDS", "G_MM_S2", "GroundMotion", "load_record", "prepare_record", "resolve_builtin",
+           "ACCEL_UNITS", "prepare_components"]
 
 G_MM_S2 = 9806.65
 """Standard gravity in mm/s^2."""
@@ -238,6 +239,35 @@ def prepare_record(gm: GroundMotion, dt: float, scale: float = 1.0, duration: fl
         u = k * (dt / gm.dt)
     accel = np.interp(u, np.arange(gm.npts, dtype=np.float64), gm.accel_g)
     return accel * (scale * G_MM_S2)
+
+
+#: acceleration units a substructure may take its ground motion in, as mm/s^2 per unit
+ACCEL_UNITS = {"mm/s^2": 1.0, "cm/s^2": 10.0, "m/s^2": 1000.0, "in/s^2": 25.4, "g": G_MM_S2}
+
+
+def prepare_components(names, scales, dt: float, duration: float | None = None, units: str = "mm/s^2"):
+    """Up to three ground-motion components, each a record with its own scale, at the loop step, in ``units``.
+
+    ``names`` is a record name or path, or a list of them (one per component: x, y, z); ``scales`` a factor or a list
+    of one factor per component. Components of different lengths are padded with zeros to the longest (a record
+    that has ended is at rest), then cut to ``duration``. Returns ``(ag, records)``: ``ag`` (n, components) in
+    ``units`` and the list of :class:`GroundMotion` loaded.
+    """
+    names = [names] if isinstance(names, (str, os.PathLike)) else list(names)
+    if not 1 <= len(names) <= 3:
+        raise RecordError(f"record.name lists {len(names)} components; 1 to 3 are allowed")
+    scales = [scales] * len(names) if isinstance(scales, (int, float)) else list(scales)
+    if len(scales) != len(names):
+        raise RecordError(f"record.scale has {len(scales)} factors for {len(names)} components")
+    if units not in ACCEL_UNITS:
+        raise RecordError(f"record.units = '{units}' is not allowed (one of {', '.join(ACCEL_UNITS)})")
+    gms = [load_record(n) for n in names]
+    cols = [prepare_record(gm, dt, sc, duration) / ACCEL_UNITS[units] for gm, sc in zip(gms, scales)]
+    n = max(len(c) for c in cols)
+    ag = np.zeros((n, len(cols)))
+    for j, c in enumerate(cols):
+        ag[: len(c), j] = c
+    return ag, gms
 
 
 # --------------------------------------------------------------------------------------------------------------------

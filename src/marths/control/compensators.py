@@ -2,12 +2,21 @@
 
 Each compensator has ``reset()`` and ``step(r, y, u)``: target ``r`` and measurement ``y`` (Cartesian 6-vectors,
 mm and rad) in, command ``u`` written in place. The arithmetic is compiled with numba and allocates nothing.
+``dofs`` (a keyword of each constructor, default the Cartesian DOFs) names the channels; ``lti()`` returns the
+compensator as one discrete python-control StateSpace with inputs [r; y] and outputs u (design time, exact).
+Any other LTI compensator: :mod:`marths.control.lti`.
+:func:`controller_compensator` builds them from a controller file of ``marths design``.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numba import njit
+
+from ..blocks import Signals
+from ..errors import ConfigError
 
 
 @njit(cache=True)
@@ -71,13 +80,72 @@ def _ff_fb(r, y, hist, coef, dt, d, A, B, C, x, xn, e, ufb, u):
         u[i] += ufb[i]
 
 
+#: the default DOFs of the compensators: the six Cartesian DOFs of the LBCB (mm, rad)
+CARTESIAN_DOFS = Signals(("ux", "uy", "uz", "rx", "ry", "rz"), ("mm", "mm", "mm", "rad", "rad", "rad"))
+
+#: taps of the backward differences (6.14)-(6.16) on r[k], r[k-1], ..., r[k-4], before division by dt^p
+_BD_TAPS = np.array([[1.0, 0.0, 0.0, 0.0, 0.0],
+                     [1.5, -2.0, 0.5, 0.0, 0.0],
+                     [2.0, -5.0, 4.0, -1.0, 0.0],
+                     [2.5, -9.0, 12.0, -7.0, 1.5]])
+
+
+def _compensator_dofs(dofs, n: int, what: str) -> Signals:
+    """``dofs`` checked against the n channels of a compensator, or the first n Cartesian DOFs by default."""
+    if dofs is None:
+        return CARTESIAN_DOFS if n == 6 else (Signals(CARTESIAN_DOFS.names[:n], CARTESIAN_DOFS.units[:n]) if n < 6
+                                              else Signals.numbered("dof", n))
+    if not isinstance(dofs, Signals):
+        raise ConfigError(f"{what}: dofs must be a marths.blocks.Signals")
+    if len(dofs) != n:
+        raise ConfigError(f"{what}: {len(dofs)} DOFs ({', '.join(dofs.names)}) for {n} channels")
+    return dofs
+
+
+def _feedforward_lti_matrices(coef: np.ndarray, dt: float):
+    """(A, B, C, D) of u = sum_p coef[:, :, p] D_p(z) r, D_p the FIR backward differences (6.14)-(6.16).
+
+    State x[k] = [r[k-1]; r[k-2]; r[k-3]; r[k-4]] (4 n), inputs r (n): u[k] = sum_m H_m r[k-m],
+    H_m = sum_p coef[:, :, p] taps[p, m] / dt^p.
+    """
+    n_out, n = coef.shape[0], coef.shape[1]
+    H = [sum(coef[:, :, p] * (_BD_TAPS[p, m] / dt**p) for p in range(4)) for m in range(5)]
+    A = np.zeros((4 * n, 4 * n))
+    for k in range(3):
+        A[(k + 1) * n:(k + 2) * n, k * n:(k + 1) * n] = np.eye(n)
+    B = np.zeros((4 * n, n))
+    B[:n] = np.eye(n)
+    C = np.hstack(H[1:])
+    return A, B, C.reshape(n_out, 4 * n), H[0]
+
+
+def _lti(A, B, C, D, dt, dofs):
+    from .lti import named_lti  # design time only (python-control)
+
+    return named_lti(A, B, C, D, dt, dofs)
+
+
 class NoCompensation:
-    """u = r (Tables 7.2/7.3, "No compensation")."""
+    """u = r (Tables 7.2/7.3, "No compensation").
+
+    ``dofs`` (keyword): the setup's DOFs (default the six Cartesian DOFs); ``dt`` (keyword): the sample period of
+    :meth:`lti` (default unspecified, python-control's dt = True).
+    """
 
     name = "none"
 
+    def __init__(self, *, dofs: Signals | None = None, dt: float | None = None):
+        self.dofs = _compensator_dofs(dofs, 6 if dofs is None else len(dofs), "NoCompensation")
+        self.dt = dt
+
     def reset(self) -> None:
         pass
+
+    def lti(self):
+        """The static system u = [I 0] [r; y] (python-control StateSpace, inputs r_*, y_*, outputs u_*)."""
+        n = len(self.dofs)
+        return _lti(np.zeros((0, 0)), np.zeros((0, 2 * n)), np.zeros((n, 0)), np.hstack([np.eye(n), np.zeros((n, n))]),
+                    True if self.dt is None else float(self.dt), self.dofs)
 
     def step(self, r: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
         u[:] = r
@@ -91,17 +159,29 @@ class Feedforward:
 
     name = "ff"
 
-    def __init__(self, coef: np.ndarray, dt: float):
+    def __init__(self, coef: np.ndarray, dt: float, *, dofs: Signals | None = None):
         self.coef = np.ascontiguousarray(coef, dtype=float)
         self.dt = float(dt)
         self._hist = np.zeros((5, self.coef.shape[1]))
         self._d = np.zeros((4, self.coef.shape[1]))
+        self.dofs = _compensator_dofs(dofs, self.coef.shape[0], type(self).__name__)
 
     def reset(self) -> None:
         self._hist[:] = 0.0
 
     def step(self, r: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
         _feedforward(r, self._hist, self.coef, self.dt, self._d, u)
+
+    def _ff_matrices(self, n: int):
+        if self.coef.shape[:2] != (n, n):
+            raise ConfigError(f"{type(self).__name__}.lti(): coef is {self.coef.shape[0]}x{self.coef.shape[1]}, "
+                              f"not {n}x{n} for the {n} DOFs")
+        A, Br, C, Dr = _feedforward_lti_matrices(self.coef, self.dt)
+        return A, np.hstack([Br, np.zeros_like(Br)]), C, np.hstack([Dr, np.zeros_like(Dr)])
+
+    def lti(self):
+        """u = sum_p coef[:, :, p] D_p(z) r exactly (D_p: the FIR backward differences), order 4 n, inputs [r; y]."""
+        return _lti(*self._ff_matrices(len(self.dofs)), self.dt, self.dofs)
 
 
 class FeedforwardFeedback(Feedforward):
@@ -112,8 +192,9 @@ class FeedforwardFeedback(Feedforward):
 
     name = "ff+fb"
 
-    def __init__(self, coef: np.ndarray, dt: float, A: np.ndarray, B: np.ndarray, C: np.ndarray):
-        super().__init__(coef, dt)
+    def __init__(self, coef: np.ndarray, dt: float, A: np.ndarray, B: np.ndarray, C: np.ndarray, *,
+                 dofs: Signals | None = None):
+        super().__init__(coef, dt, dofs=dofs)
         self.A = np.ascontiguousarray(A, dtype=float)
         self.B = np.ascontiguousarray(B, dtype=float)
         self.C = np.ascontiguousarray(C, dtype=float)
@@ -131,3 +212,39 @@ class FeedforwardFeedback(Feedforward):
     def step(self, r: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
         _ff_fb(r, y, self._hist, self.coef, self.dt, self._d, self.A, self.B, self.C, self.x, self._xn, self._e,
                self.u_fb, u)
+
+    def lti(self):
+        """The feedforward (order 4 n) plus the regulator (A, B, C) on e = y - r, inputs [r; y], outputs u."""
+        n = len(self.dofs)
+        Af, Bf, Cf, Df = self._ff_matrices(n)
+        if self.B.shape[1] != n or self.C.shape[0] != n:
+            raise ConfigError(f"FeedforwardFeedback.lti(): the regulator is {self.C.shape[0]}x{self.B.shape[1]}, "
+                              f"not {n}x{n}")
+        nf, nc = Af.shape[0], self.A.shape[0]
+        A = np.block([[Af, np.zeros((nf, nc))], [np.zeros((nc, nf)), self.A]])
+        B = np.vstack([Bf, np.hstack([-self.B, self.B])])
+        C = np.hstack([Cf, self.C])
+        return _lti(A, B, C, Df, self.dt, self.dofs)
+
+
+def controller_compensator(controller, mode: str = "ff+fb", dt: float | None = None):
+    """The run-time compensator of a controller file (path) or of ``(coef, (A, B, C), meta)``
+    (:func:`marths.store.controller.load_controller`).
+
+    ``mode``: "none", "ff" or "ff+fb". Raises :class:`~marths.errors.ConfigError` when ``dt`` differs from the
+    controller's sample period.
+    """
+    if isinstance(controller, (str, Path)):
+        from ..store.controller import load_controller
+
+        controller = load_controller(controller)
+    coef, (A, B, C), meta = controller
+    if dt is not None and abs(dt - meta["dt"]) > 1e-12:
+        raise ConfigError(f"the controller was designed for dt = {meta['dt']:g} s, the loop runs at dt = {dt:g} s")
+    if mode == "none":
+        return NoCompensation()
+    if mode == "ff":
+        return Feedforward(coef, meta["dt"])
+    if mode == "ff+fb":
+        return FeedforwardFeedback(coef, meta["dt"], A, B, C)
+    raise ConfigError(f"compensation.mode = '{mode}' is not allowed (none, ff, ff+fb)")

@@ -17,8 +17,9 @@ from scipy import linalg, signal
 
 from ..errors import DesignError
 from ..lti import StateSpace, scaled_realization, zoh
+from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
+from ..sysid.spectra import choose_condensation  # noqa: F401  (the condensation of 6.3.2 lives with the FRF analysis)
 
-DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 _ROT = np.array([False, False, False, True, True, True])
 
 
@@ -42,31 +43,6 @@ def condensation_matrix(keep: list[int], n: int = 6) -> np.ndarray:
     for j, i in enumerate(keep):
         T[i, j] = 1.0
     return T
-
-
-def choose_condensation(frf: np.ndarray, mode: str = "auto", condition_limit: float = 1e3) -> tuple[list[int], float]:
-    """DOFs to keep in the inverse model, and the largest condition number of the plant FRF over the band.
-
-    ``mode`` is ``"auto"`` (condense the weakest DOF when the FRF's condition number exceeds ``condition_limit``),
-    ``"none"``, or a DOF name (``"uz"``) to condense that DOF regardless. The weakest DOF is the one that dominates the
-    input direction of the smallest singular value at the frequency of the worst condition number (Section 6.3.2).
-    """
-    scale = np.where(_ROT, 1.0 / np.radians(1.0), 1.0)  # compare rotations in deg, as the thesis does
-    G = frf / scale[None, None, :] * scale[None, :, None]
-    sv = np.linalg.svd(G, compute_uv=False)
-    cond = sv[:, 0] / sv[:, -1]
-    worst = float(np.max(cond))
-    if mode == "none" or (mode == "auto" and worst <= condition_limit):
-        return list(range(6)), worst
-    if mode == "auto":
-        k = int(np.argmax(cond))
-        _, _, Vh = np.linalg.svd(G[k])
-        drop = int(np.argmax(np.abs(Vh[-1])))
-    else:
-        if mode not in DOF_NAMES:
-            raise DesignError(f"compensation.condense = '{mode}' is not allowed (auto, none, {', '.join(DOF_NAMES)})")
-        drop = DOF_NAMES.index(mode)
-    return [i for i in range(6) if i != drop], worst
 
 
 def fit_polynomial_inverse(Kinv: np.ndarray, f_hz: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

@@ -40,6 +40,7 @@ from numba import njit
 
 from ..platform import Platform
 from ..platform import kinematics as kin
+from .base import PlatformPlant
 from .column import N_STATES as NZ
 from .column import ColumnParams, column_force_at, column_rates_at
 from .daq import DAQParams, convert
@@ -403,7 +404,7 @@ def _snapshot(x, tau, na, aring, row):
 # --------------------------------------------------------------------------------------------------------------------
 
 
-class PhysicalLBCB:
+class PhysicalLBCB(PlatformPlant):
     """Physics-based virtual LBCB behind the :class:`~marths.plant.base.Plant` interface.
 
     Parameters
@@ -445,6 +446,7 @@ class PhysicalLBCB:
         if nsub < 1:
             raise ValueError(f"substeps = {nsub} must be >= 1")
         self.platform = platform
+        self._declare(platform)
         self.params = params
         self.specimen = specimen
         self.dt = float(dt)

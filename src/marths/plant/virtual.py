@@ -24,6 +24,7 @@ from numba import njit
 from ..platform import Platform
 from ..platform import kinematics as kin
 from .actuators import ActuatorModel
+from .base import PlatformPlant
 
 _NOISE_CHUNK = 4096
 
@@ -82,7 +83,7 @@ def _advance(q_cmd, Ad, Bd, Cd, xa, q_act, lengths, L0_act, a_act, b_act, pose, 
     return kin.forward_kinematics(lengths, a_act, b_act, pose, 1e-10, 6, J, q)
 
 
-class VirtualLBCB:
+class VirtualLBCB(PlatformPlant):
     """Virtual small-scale LBCB behind the :class:`~marths.plant.base.Plant` interface.
 
     Parameters
@@ -106,6 +107,7 @@ class VirtualLBCB:
         if len(actuators) != platform.actuators.n:
             raise ValueError(f"{len(actuators)} actuator models for {platform.actuators.n} actuator joints")
         self.platform = platform
+        self._declare(platform)
         self.actuator_models = actuators
         self.dt = float(dt)
         self.noise = noise
@@ -172,6 +174,14 @@ class VirtualLBCB:
             self.fk_failures += 1
         self._take_measurement()
 
+    def lti(self):
+        """The linear part, in actuator space: each stroke command -> stroke, the identified transfer functions
+        discretized by ZOH at dt (python-control, diagonal). The kinematics (the nonlinear part) belong to the setup."""
+        from ..lti import block_diagonal_lti
+
+        return block_diagonal_lti([m.discrete(self.dt) for m in self.actuator_models], self.dt,
+                                  self.actuators.names)
+
 
 class SensorGainPlant:
     """A plant whose external-sensor readings are off by a gain per sensor: ``sensors = gains * inner.sensors``.
@@ -194,6 +204,9 @@ class SensorGainPlant:
         self.inner = inner
         self.gains = gains
         self.dt = inner.dt
+        self.actuators = inner.actuators
+        self.sensor_channels = inner.sensor_channels
+        self.load_cell_channels = inner.load_cell_channels
         self.lvdt = inner.lvdt
         self.sensors = inner.sensors        # scaled in place after each inner measurement
         self.load_cells = inner.load_cells
@@ -205,6 +218,14 @@ class SensorGainPlant:
     @property
     def fk_failures(self) -> int:
         return getattr(self.inner, "fk_failures", 0)
+
+    def monitors(self):
+        fn = getattr(self.inner, "monitors", None)
+        return fn() if callable(fn) else {}
+
+    def lti(self):
+        """The inner plant's LTI description (the sensor gains act on the external sensors, not on the strokes)."""
+        return self.inner.lti()
 
     def reset(self) -> None:
         """Reset the inner plant and scale its first sensor reading."""

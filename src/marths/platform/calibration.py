@@ -10,7 +10,8 @@ Two corrections make the platform go where it is told and report where it is:
 
 Both regressions are fitted on the steady part of the holds of a pseudo-static ramp-hold trajectory with two cycles per
 Cartesian DOF (thesis Figure 4.5). The maps are the ``command_map`` and ``measurement_map`` of
-:class:`marths.platform.transforms.CartesianTransforms`.
+:class:`marths.platform.transforms.CartesianTransforms`; their file (JSON) is written and read by
+:mod:`marths.store.calibration`.
 
 What the maps correct, in the virtual LBCB: joint positions of the actuators and sensors off by fractions of a
 millimetre (:func:`perturb_platform`), sensor gain errors, and the static gains of the identified actuators
@@ -21,19 +22,14 @@ Units: mm, rad (degrees only in names ending ``_deg``); poses are (ux, uy, uz, r
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError
 from .geometry import Platform
 
-FORMAT = "marths-calibration-1"
-UNITS = "mm, rad"
-DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 
 #: Accuracy of the reference instrument (Krypton K600 DMM, thesis Section 4.4), mm.
 REFERENCE_ACCURACY_MM = 0.02
@@ -303,106 +299,6 @@ def reference_instrument(pose, rng: np.random.Generator, accuracy_mm: float = RE
     return pose + rng.uniform(-1.0, 1.0, pose.shape) * bound
 
 
-def save_calibration(path, command_map, measurement_map, meta: dict | None = None) -> Path:
-    """Write a calibration file (JSON, format ``marths-calibration-1``).
-
-    Layout::
-
-        {"format": "marths-calibration-1", "units": "mm, rad",
-         "command": {"A": 6x6, "b": 6}, "measurement": {"C": 6x6, "d": 6}, "meta": {...}}
-
-    Parameters
-    ----------
-    path : str or Path
-        File to write (its folder is created).
-    command_map : (A, b)
-        Commanding A u + b realizes u.
-    measurement_map : (C, d)
-        C y + d is the calibrated pose for the LFKT estimate y.
-    meta : dict
-        JSON-serializable description of where the calibration comes from.
-
-    Returns
-    -------
-    Path of the file written.
-    """
-    A, b = _check_pair(command_map, "command map")
-    C, d = _check_pair(measurement_map, "measurement map")
-    meta_text = json.dumps(_jsonable(meta or {}), indent=1).replace("\n", "\n ")
-
-    def matrix(M):  # one row per line
-        return "[\n" + ",\n".join("   " + json.dumps(row) for row in M.tolist()) + "\n  ]"
-
-    text = ("{\n"
-            f' "format": {json.dumps(FORMAT)},\n'
-            f' "units": {json.dumps(UNITS)},\n'
-            f' "command": {{\n  "A": {matrix(A)},\n  "b": {json.dumps(b.tolist())}\n }},\n'
-            f' "measurement": {{\n  "C": {matrix(C)},\n  "d": {json.dumps(d.tolist())}\n }},\n'
-            f' "meta": {meta_text}\n'
-            "}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text + "\n")
-    return path
-
-
-def load_calibration(path):
-    """Read a calibration file written by :func:`save_calibration`.
-
-    Returns
-    -------
-    command_map : (A (6, 6), b (6,))
-    measurement_map : (C (6, 6), d (6,))
-    meta : dict
-
-    Raises
-    ------
-    ConfigError
-        One line naming the file and what is wrong with it (missing, not JSON, wrong format, missing or malformed map).
-    """
-    path = Path(path)
-    where = f"calibration file '{path}'"
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{where} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{where} cannot be read ({type(exc).__name__}: {exc})".replace("\n", " ")) from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{where} is not JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{where}: the top level must be an object, got {type(doc).__name__}")
-    if doc.get("format") != FORMAT:
-        raise ConfigError(f"{where}: 'format' is {doc.get('format')!r}, expected '{FORMAT}'")
-    if "units" in doc and doc["units"] != UNITS:
-        raise ConfigError(f"{where}: 'units' is {doc['units']!r}, expected '{UNITS}'")
-    maps = []
-    for section, (kA, kb) in (("command", ("A", "b")), ("measurement", ("C", "d"))):
-        sec = doc.get(section)
-        if not isinstance(sec, dict):
-            raise ConfigError(f"{where}: missing '{section}' object with keys '{kA}' and '{kb}'")
-        for key, shape in ((kA, (6, 6)), (kb, (6,))):
-            if key not in sec:
-                raise ConfigError(f"{where}: '{section}.{key}' is missing")
-            try:
-                arr = np.array(sec[key], dtype=float)
-            except (TypeError, ValueError):
-                raise ConfigError(f"{where}: '{section}.{key}' must be numbers of shape {shape}") from None
-            if arr.shape != shape:
-                raise ConfigError(f"{where}: '{section}.{key}' has shape {arr.shape}, expected {shape}")
-            if not np.isfinite(arr).all():
-                raise ConfigError(f"{where}: '{section}.{key}' has non-finite values")
-        maps.append((np.array(sec[kA], dtype=float), np.array(sec[kb], dtype=float)))
-    if np.linalg.cond(maps[0][0]) > 1e8 or np.linalg.cond(maps[1][0]) > 1e8:
-        raise ConfigError(f"{where}: a calibration matrix is singular")
-    meta = doc.get("meta", {})
-    if not isinstance(meta, dict):
-        raise ConfigError(f"{where}: 'meta' must be an object, got {type(meta).__name__}")
-    return maps[0], maps[1], meta
-
-
 def _amplitudes(amplitudes) -> np.ndarray:
     amp = np.asarray(amplitudes, dtype=float)
     if amp.shape != (6,) or not np.isfinite(amp).all() or (amp <= 0).any():
@@ -417,24 +313,3 @@ def _segment_samples(dt, ramp_s, hold_s) -> tuple[int, int]:
     if n_ramp < 1 or n_hold < 2:
         raise ValueError(f"ramp_s = {ramp_s!r} and hold_s = {hold_s!r} must be at least 1 and 2 samples of dt = {dt!r}")
     return n_ramp, n_hold
-
-
-def _check_pair(m, what):
-    A, b = (np.asarray(x, dtype=float) for x in m)
-    if A.shape != (6, 6) or b.shape != (6,) or not (np.isfinite(A).all() and np.isfinite(b).all()):
-        raise ValueError(f"the {what} is a finite 6x6 matrix and a 6-vector")
-    return A, b
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, Path):
-        return str(x)
-    return x

@@ -27,7 +27,8 @@ from ..errors import ConfigError, KinematicsError
 from . import kinematics as kin
 
 PRESETS = ("small_lbcb", "full_scale_lbcb", "hexapod")
-DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
+#: The six Cartesian degrees of freedom of a platform pose, in the order of every 6-vector of marths (mm and rad).
+CARTESIAN_DOFS = ("ux", "uy", "uz", "rx", "ry", "rz")
 _ROT_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])  # rad -> "per 100 mm of lever arm", for conditioning checks
 
 
@@ -242,7 +243,7 @@ def check_jointset(js: JointSet, key: str, condition_limit: float = 1e6) -> None
     sv, Vh = np.linalg.svd(Js)[1:]
     cond = sv[0] / sv[-1] if sv[-1] > 0 else np.inf
     if not np.isfinite(cond) or cond > condition_limit:
-        weak = DOF_NAMES[int(np.argmax(np.abs(Vh[-1])))]
+        weak = CARTESIAN_DOFS[int(np.argmax(np.abs(Vh[-1])))]
         raise ConfigError(f"platform geometry: '{key}' layout is singular at the home pose (condition number "
                           f"{cond:.3g}; the joints cannot {'move' if key == 'actuators' else 'sense'} {weak})")
 

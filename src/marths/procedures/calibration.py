@@ -30,8 +30,9 @@ from ..plant import NoiseLevels, SensorGainPlant, VirtualLBCB, load_actuator_mod
 from ..platform import load_preset
 from ..platform.calibration import (DEFAULT_AMPLITUDES, REFERENCE_ACCURACY_MM, REFERENCE_BASELINE_MM,
                                     GeometricErrors, command_calibration, hold_mask, measurement_calibration,
-                                    perturb_platform, ramp_hold_trajectory, reference_instrument, save_calibration)
+                                    perturb_platform, ramp_hold_trajectory, reference_instrument)
 from ..platform.transforms import CartesianTransforms
+from ..store.calibration import save_calibration
 from ..substructure.prescribed import PrescribedMotion
 
 CYCLES = 2  # two cycles per Cartesian DOF (thesis Section 4.4, Figure 4.5)
@@ -148,7 +149,7 @@ def run_calibration(preset: str = "small_lbcb", errors: GeometricErrors = Geomet
         Noise seed: the identification run's plant uses ``seed``, the verification run's ``seed + 1``; the
         reference instrument draws from ``numpy.random.default_rng([seed, run])``, run 0 and 1.
     output : str or Path, optional
-        Write the calibration file there (:func:`~marths.platform.calibration.save_calibration`).
+        Write the calibration file there (:func:`~marths.store.calibration.save_calibration`).
     progress : callable(k, n), optional
         Called during both runs, k counting over both (n = twice the trajectory).
 

@@ -161,13 +161,14 @@ def build(config=None, overrides: dict | None = None) -> Blocks:
     sub = hybrid_substructure(cfg, dt)
     cmd_map = meas_map = meta = None
     if cfg["platform"]["calibration"]:
-        from ..platform.calibration import load_calibration
+        from ..store.calibration import load_calibration
 
         cmd_map, meas_map, meta = load_calibration(cfg["platform"]["calibration"])
     errors = rig_errors(cfg, meta)
     plant = build_plant(cfg, platform, errors)
     if cfg["compensation"]["controller"]:
-        from .identification import controller_compensator, load_controller
+        from ..control.compensators import controller_compensator
+        from ..store.controller import load_controller
 
         if cmd_map is not None:
             raise ConfigError("compensation.controller and platform.calibration cannot be combined: the controller "

@@ -25,12 +25,11 @@ import numpy as np
 from ..plant.actuators import load_actuator_models
 from ..plant.physical import PhysicalLBCB, build_physical_plant
 from ..plant.virtual import NoiseLevels
-from ..report.figures import save_figure
+from ..platform.geometry import CARTESIAN_DOFS
 
 TOL_MAG_DB = 1.5
 TOL_PHASE_DEG = 10.0
 QUIET = NoiseLevels(0.0, 0.0, 0.0)
-DOF = ("ux", "uy", "uz", "rx", "ry", "rz")
 
 
 def _band(band_hz, n):
@@ -294,11 +293,11 @@ def specimen_effects(f_hz=(0.5, 1.0, 2.0, 5.0, 10.0), plant_factory=None) -> dic
     res = {"f_hz": f.tolist(),
            "uz_bare": np.abs(Hb[:, 2, 2]).tolist(), "uz_specimen": np.abs(Hs[:, 2, 2]).tolist(),
            "uz_drop_db": (20 * np.log10(np.abs(Hs[:, 2, 2]) / np.abs(Hb[:, 2, 2]))).tolist(),
-           "diagonal_bare": {d: np.abs(Hb[:, i, i]).tolist() for i, d in enumerate(DOF)},
-           "diagonal_specimen": {d: np.abs(Hs[:, i, i]).tolist() for i, d in enumerate(DOF)}}
+           "diagonal_bare": {d: np.abs(Hb[:, i, i]).tolist() for i, d in enumerate(CARTESIAN_DOFS)},
+           "diagonal_specimen": {d: np.abs(Hs[:, i, i]).tolist() for i, d in enumerate(CARTESIAN_DOFS)}}
     coupling = {}
     for (i, j) in ((0, 2), (0, 4), (1, 3), (2, 4)):
-        key = f"{DOF[i]}_per_{DOF[j]}"
+        key = f"{CARTESIAN_DOFS[i]}_per_{CARTESIAN_DOFS[j]}"
         coupling[key] = {"bare": (np.abs(Hb[:, i, j]) * unit[i, j]).tolist(),
                          "specimen": (np.abs(Hs[:, i, j]) * unit[i, j]).tolist()}
     res["coupling"] = coupling
@@ -309,39 +308,6 @@ def specimen_effects(f_hz=(0.5, 1.0, 2.0, 5.0, 10.0), plant_factory=None) -> dic
     res["largest_offdiagonal_bare"] = off_b.max(axis=(1, 2)).tolist()
     res["largest_offdiagonal_specimen"] = off_s.max(axis=(1, 2)).tolist()
     return res
-
-
-def plot_cartesian_frf(path, f_hz=None, plant_factory=None) -> Path:
-    """Figure like 5.11: |H| of the Cartesian response, bare platform against the stiff specimen (6x6 panels)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    f = np.logspace(-1, np.log10(25.0), 80) if f_hz is None else np.asarray(f_hz, dtype=float)
-    Hb = cartesian_frf(plant_factory, "none", f)
-    Hs = cartesian_frf(plant_factory, "linear", f)
-    unit = np.ones((6, 6))
-    unit[3:, :] *= 180 / np.pi
-    unit[:, 3:] *= np.pi / 180
-    fig, ax = plt.subplots(6, 6, figsize=(15, 12), sharex=True)
-    for i in range(6):
-        for j in range(6):
-            a = ax[i, j]
-            a.loglog(f, np.abs(Hb[:, i, j]) * unit[i, j] + 1e-12, "k-", lw=1, label="bare platform")
-            a.loglog(f, np.abs(Hs[:, i, j]) * unit[i, j] + 1e-12, "r-", lw=1, label="steel column (7.4)")
-            a.set_ylim(1e-5 if i != j else 1e-2, 3 if i == j else 1)
-            a.grid(True, which="both", lw=0.3)
-            if i == 0:
-                a.set_title(f"{DOF[j]} cmd", fontsize=9)
-            if j == 0:
-                a.set_ylabel(f"{DOF[i]} meas", fontsize=9)
-            a.tick_params(labelsize=7)
-    ax[0, 0].legend(fontsize=7)
-    for a in ax[-1]:
-        a.set_xlabel("f [Hz]", fontsize=8)
-    fig.suptitle("Physical LBCB: Cartesian response |H| (translations mm, rotations deg), bare vs specimen")
-    return save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -427,40 +393,13 @@ def physical_hybrid_run(record: str = "elcentro_1940_ns", scale: float = 0.1, sp
     return {"data": data, "result": res, "plant": plant, "metrics": metrics, "blocks": b}
 
 
-def plot_hysteresis(data: dict, path, title: str = "", yield_moment: float | None = None) -> Path:
-    """Force-displacement relations of the specimen like Figures 7.20-7.22: f_x, m_y and f_z against u_x (true
-    specimen force against the true pose, with the measured restoring force J^T tau in grey)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    u = data["plant_pose"] if "plant_pose" in data else data["measured"]
-    f = data.get("specimen_force", data["restoring_force"])
-    fm = data["restoring_force"]
-    fig, ax = plt.subplots(1, 3, figsize=(14, 4.4))
-    panels = ((0, "f_x [kN]"), (4, "m_y [kN mm]"), (2, "f_z [kN]"))
-    for a, (j, lab) in zip(ax, panels):
-        a.plot(u[:, 0], fm[:, j], "-", color="orange", lw=1.6, alpha=0.6, label="measured (load cells, J^T tau)")
-        a.plot(u[:, 0], f[:, j], "b-", lw=0.7, label="specimen (true)")
-        a.set_xlabel("u_x [mm]")
-        a.set_ylabel(lab)
-        a.grid(True, lw=0.3)
-    if yield_moment:
-        for s in (-1, 1):
-            ax[1].axhline(s * yield_moment, color="r", ls="--", lw=0.8)
-        ax[1].text(0.02, 0.95, f"M_y = {yield_moment:.0f} kN mm (dashed)", transform=ax[1].transAxes, fontsize=8,
-                   va="top")
-    ax[0].legend(fontsize=7, loc="upper left")
-    fig.suptitle(title or "Steel column: force-displacement relations")
-    return save_figure(fig, path)
-
-
 def docs_figures(outdir="docs/figures", extra: bool = False) -> dict:
     """Write the figures of docs/plant.md: column_hysteresis_elc20.png (20 % El Centro) and capacity_elc60.png;
     with ``extra`` also capacity_elc20.png and cartesian_frf_specimen.png. Returns the numbers quoted with them."""
-    from ..metrics.capacity import capacity_analysis, plot_capacity
+    from ..metrics.capacity import capacity_analysis
     from ..plant.column import ColumnParams
+    from ..report.capacity import plot_capacity
+    from ..report.plant import plot_cartesian_frf, plot_hysteresis
 
     out = Path(outdir)
     nums = {}
@@ -479,7 +418,9 @@ def docs_figures(outdir="docs/figures", extra: bool = False) -> dict:
     nums["elc60"] = {"metrics": r60["metrics"]["ux"], "capacity": capacity_analysis(r60["data"]),
                      "column_peak_z": r60["plant"].column_peak_z}
     if extra:
-        plot_cartesian_frf(out / "cartesian_frf_specimen.png")
+        f = np.logspace(-1, np.log10(25.0), 80)
+        plot_cartesian_frf(out / "cartesian_frf_specimen.png", f, cartesian_frf(None, "none", f),
+                           cartesian_frf(None, "linear", f))
     r10 = physical_hybrid_run("elcentro_1940_ns", 0.1, "steel-column")
     nums["elc10"] = {"metrics": r10["metrics"]["ux"], "capacity": capacity_analysis(r10["data"]),
                      "column_peak_z": r10["plant"].column_peak_z, "specimen_work": r10["plant"].specimen_work}

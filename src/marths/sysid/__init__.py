@@ -12,8 +12,8 @@
   values and the bound (5.109).
 
 The whole test (excitation through the hybrid loop, estimation, fitting, realization, files, figures) is
-:func:`marths.procedures.identification.identify`; the controller design from its file is
-:func:`marths.procedures.identification.design_from_sysid`.
+:func:`marths.procedures.identification.identify`; the design from its file is
+:func:`marths.procedures.design.design_from_sysid`. This package imports neither (it sits below both).
 """
 
 from .excitation import (DEFAULT_RMS, ExcitationSpec, band_limited_random, check_capacities, chirp_sequence,
@@ -23,15 +23,16 @@ from .fitting import (MimoFit, SisoFit, entry_errors, fit_mimo, fit_siso, partia
 from .realization import (BalancedTruncation, balanced_truncation, common_denominator_realization,
                           continuous_freqresp, gramians, hankel_singular_values, hinf_norm_estimate, is_stable,
                           minimal_realization, pole_residue_realization)
-from .spectra import (Spectra, condition_number, cross_spectral_matrix, estimate_delay, h1, h1_siso, h2, h2_siso, hv,
-                      hv_siso, inverse_h1,
-                      multiple_coherence, multiple_coherence_det, noise_spectra, ordinary_coherence, rotation_scale,
-                      scale_frf, singular_values, truncate, truncation, weak_direction, welch_spectra)
+from .spectra import (DEFAULT_CONDITION_LIMIT, Spectra, choose_condensation, condition_number, cross_spectral_matrix,
+                      estimate_delay, h1, h1_siso, h2, h2_siso, hv, hv_siso, inverse_h1, multiple_coherence,
+                      multiple_coherence_det, noise_spectra, ordinary_coherence, rotation_scale, scale_frf,
+                      singular_values, truncate, truncation, weak_direction, welch_spectra)
 
 __all__ = [
     "DEFAULT_RMS", "ExcitationSpec", "band_limited_random", "check_capacities", "chirp_sequence", "make_excitation",
     "multisine", "rms_vector",
-    "Spectra", "condition_number", "cross_spectral_matrix", "estimate_delay", "inverse_h1", "h1", "h1_siso", "h2", "h2_siso", "hv", "hv_siso",
+    "DEFAULT_CONDITION_LIMIT", "Spectra", "choose_condensation", "condition_number", "cross_spectral_matrix",
+    "estimate_delay", "inverse_h1", "h1", "h1_siso", "h2", "h2_siso", "hv", "hv_siso",
     "multiple_coherence", "multiple_coherence_det", "noise_spectra", "ordinary_coherence", "rotation_scale", "scale_frf",
     "singular_values", "truncate", "truncation", "weak_direction", "welch_spectra",
     "MimoFit", "SisoFit", "entry_errors", "fit_mimo", "fit_siso", "partial_fractions", "pole_residue_response",

@@ -25,8 +25,8 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ConfigError
+from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
 
-DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 _ROT = np.array([False, False, False, True, True, True])
 
 #: Default RMS per DOF: 0.5 mm in translation, 0.1 deg in rotation. Band-limited to 25 Hz on the small LBCB this

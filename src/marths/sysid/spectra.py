@@ -23,8 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from ..errors import DesignError
+from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
+
 _ROT = np.array([False, False, False, True, True, True])
-DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
+#: Condition number (rotations in deg) above which the "auto" truncation drops the weakest DOF: the thesis calls a
+#: system with gamma_G > 10 ill-conditioned (Section 5.6.3). The identified virtual LBCB has 1.9, the physical bare
+#: platform 1.8, the physical platform with the stiff rod 18.
+DEFAULT_CONDITION_LIMIT = 10.0
 
 
 def _segments_fft(z: np.ndarray, fs: float, nperseg: int, noverlap: int, window, detrend) -> tuple:
@@ -320,6 +326,31 @@ def truncate(H, keep) -> np.ndarray:
     return np.asarray(H)[:, keep][:, :, keep]
 
 
+def choose_condensation(frf: np.ndarray, mode: str = "auto", condition_limit: float = 1e3) -> tuple[list[int], float]:
+    """DOFs to keep in the inverse model, and the largest condition number of the plant FRF over the band.
+
+    ``mode`` is ``"auto"`` (condense the weakest DOF when the FRF's condition number exceeds ``condition_limit``),
+    ``"none"``, or a DOF name (``"uz"``) to condense that DOF regardless. The weakest DOF is the one that dominates the
+    input direction of the smallest singular value at the frequency of the worst condition number (Section 6.3.2).
+    """
+    scale = np.where(_ROT, 1.0 / np.radians(1.0), 1.0)  # compare rotations in deg, as the thesis does
+    G = frf / scale[None, None, :] * scale[None, :, None]
+    sv = np.linalg.svd(G, compute_uv=False)
+    cond = sv[:, 0] / sv[:, -1]
+    worst = float(np.max(cond))
+    if mode == "none" or (mode == "auto" and worst <= condition_limit):
+        return list(range(6)), worst
+    if mode == "auto":
+        k = int(np.argmax(cond))
+        _, _, Vh = np.linalg.svd(G[k])
+        drop = int(np.argmax(np.abs(Vh[-1])))
+    else:
+        if mode not in DOF_NAMES:
+            raise DesignError(f"compensation.condense = '{mode}' is not allowed (auto, none, {', '.join(DOF_NAMES)})")
+        drop = DOF_NAMES.index(mode)
+    return [i for i in range(6) if i != drop], worst
+
+
 def truncation(H, mode: str = "auto", condition_limit: float = 10.0) -> dict:
     """Truncation of a weakly observable Cartesian DOF (Section 5.6.3) from a 6x6 FRF in mm and rad.
 
@@ -328,8 +359,6 @@ def truncation(H, mode: str = "auto", condition_limit: float = 10.0) -> dict:
     "condition_before" (nf,), "condition_after" (nf,), "condition_max_before", "condition_max_after"}`` and the
     weakly observable direction of :func:`weak_direction`.
     """
-    from ..control.design import choose_condensation
-
     H = np.asarray(H)
     keep, worst = choose_condensation(H, mode, condition_limit)
     cb = condition_number(scale_frf(H))

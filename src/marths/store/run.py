@@ -8,8 +8,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
-from .loop.hybrid import CHANNELS
+from .. import __version__
+from ..loop.hybrid import CHANNELS
+from .common import KIND_RUN, open_h5
+from .common import jsonable as _jsonable
 
 
 def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metrics: dict, info: dict) -> Path:
@@ -33,19 +35,10 @@ def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metri
 
 def read_run(path: str | Path) -> dict:
     """Read a run written by :func:`write_run`: {"data": {...}, "config", "metrics", "info", "marths_version"}."""
-    with h5py.File(path, "r") as h5:
+    with open_h5(path, KIND_RUN) as h5:
         out = {"data": {k: h5[k][()] for k in h5.keys()},
                "marths_version": str(h5.attrs["marths_version"])}
         for key in ("config", "metrics", "info"):
             out[key] = json.loads(h5.attrs[key])
     return out
 
-
-def _jsonable(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
