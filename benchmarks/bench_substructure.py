@@ -29,7 +29,7 @@ import numpy as np
 
 from marths.substructure.laws import BoucWen
 from marths.substructure.models import shear_building
-from marths.substructure.schemes import make_integrator
+from marths.substructure.integrators import make_integrator
 
 DT = 1e-3
 

@@ -379,3 +379,150 @@ def test_simulate_reports_instability():
     assert not res["stable"] and res["steps"] < 500
     ok = simulate(model, "cr", np.full(500, 100.0), DT)
     assert ok["stable"] and ok["step_us_median"] > 0
+
+
+# ---------------------------------------------------------------- the load at the end of the step (ag_next)
+M2 = np.array([[2.0, 0.3], [0.3, 1.0]])  # full mass: the dense RK4 propagator and the stage path both run
+K2 = np.array([[300.0, -120.0], [-120.0, 120.0]])  # omega = 6.35, 16.7 rad/s
+MODEL2 = StructuralModel(M2, K2, 0.02 * K2 + 0.1 * M2, iota=[1.0, 0.5])
+
+
+def _lsim_reference(model, ag, dt):
+    """scipy.signal.lsim of M u'' + C u' + K u = -M_g iota ag(t), ag linear between the samples (its default)."""
+    from scipy import signal
+
+    n = model.n_dof
+    M, C, K = model.M, model.C, model.K
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    ng = model.iota_matrix.shape[1]
+    B = np.vstack([np.zeros((n, ng)), -np.linalg.solve(M, model.ground_mass @ model.iota_matrix)])
+    t = dt * np.arange(ag.shape[0])
+    _, y, _ = signal.lsim((A, B, np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, ng))), ag, t)
+    return y.reshape(ag.shape[0], n)
+
+
+def _ground_run(name, model, ag, dt, interpolate, **params):
+    it = make_integrator(name, model, dt, **params)
+    U = np.zeros((ag.shape[0], model.n_dof))
+    f = np.zeros(model.n_if)
+    for k in range(ag.shape[0] - 1):
+        it.step_ground(ag[k], f, ag[k + 1] if interpolate else None)
+        U[k + 1] = it.u
+    return U
+
+
+def _ag(t):
+    return 1000 * (np.sin(2 * np.pi * 1.5 * t) + 0.6 * np.sin(2 * np.pi * 3.7 * t + 0.4))
+
+
+def _errors(name, interpolate, dts=(0.01, 0.005, 0.0025), T=3.0, **params):
+    out = []
+    for dt in dts:
+        ag = _ag(dt * np.arange(int(round(T / dt)) + 1))
+        y = _lsim_reference(MODEL2, ag, dt)
+        out.append(np.abs(_ground_run(name, MODEL2, ag, dt, interpolate, **params) - y).max() / np.abs(y).max())
+    out = np.array(out)
+    return out, np.log2(out[:-1] / out[1:])
+
+
+# scheme, params, order with ag_next (measured slopes over dt = 10, 5, 2.5 ms), error at 2.5 ms (measured)
+INTERPOLATED = [
+    ("rk4", {"storage": "dense"}, 4, 6.0e-9),  # the one-matrix form x+ = Phi x + G0 p_k + G1 p_k+1: 4.02, 4.01
+    ("rk4", {"storage": "banded"}, 4, 6.0e-9),  # the four stages at c = 0, 1/2, 1/2, 1: 4.02, 4.01
+    ("rosenbrock3", {}, 3, 6.9e-7),  # 2.99, 3.00 (2 without the f_t term: 1.0e-5 at 2.5 ms)
+    ("rosenbrock2", {}, 2, 7.5e-5),  # 2.00, 2.00
+    ("newmark", {}, 2, 1.6e-4),  # 2.00, 2.00
+    ("hht", {}, 2, 2.0e-4),  # 2.00, 2.00
+]
+
+
+@pytest.mark.parametrize("name,params,order,err", INTERPOLATED)
+def test_ag_next_against_lsim_of_the_interpolated_input(name, params, order, err):
+    """lsim interpolates the input linearly between samples: exactly the input the schemes see with ag_next.
+
+    Held (no ag_next) the load lags: first order, 1.05e-2 (rk4) to 2.1e-2 (newmark) at 2.5 ms (measured)."""
+    e, slope = _errors(name, True, **params)
+    assert np.all(slope > order - 0.5) and np.all(slope < order + 0.5), (name, e, slope)
+    assert e[-1] < 3 * err, (name, e)
+    held, hslope = _errors(name, False, **params)
+    assert np.all(np.abs(hslope - 1) < 0.2), (name, held, hslope)  # measured 1.00-1.01
+    # the ratio falls as dt (2nd order) or faster; at 2.5 ms measured 0.011 (hht), 0.0074 (newmark), 7e-3 (ros2)
+    assert e[-1] < 0.03 * held[-1], (name, e, held)
+    if order == 4:
+        assert e[-1] < 1e-5 * held[-1]  # measured 5.7e-7
+
+
+@pytest.mark.parametrize("name", ["cdm", "newmark-explicit", "chang", "cr", "kr-alpha", "os", "alpha-os"])
+def test_ag_next_is_ignored_by_schemes_that_use_the_load_at_t_k(name):
+    ag = _ag(0.005 * np.arange(400))
+    a = _ground_run(name, MODEL2, ag, 0.005, False)
+    b = _ground_run(name, MODEL2, ag, 0.005, True)
+    assert np.array_equal(a, b) and not make_integrator(name, MODEL2, 0.005).next_load
+
+
+# ---------------------------------------------------------------------------- several ground components
+@pytest.mark.parametrize("mass", ["lumped", "full"])
+def test_two_ground_components_against_lsim_with_two_inputs(mass):
+    """iota (3, 2): two ground components (x, y) acting on three DOFs, with a ground mass other than M."""
+    M = np.diag([0.2, 0.15, 0.1]) if mass == "lumped" else np.array([[0.2, 0.02, 0], [0.02, 0.15, 0.01],
+                                                                       [0, 0.01, 0.1]])
+    K = np.array([[150.0, -60.0, 0.0], [-60.0, 110.0, -50.0], [0.0, -50.0, 50.0]])
+    iota = np.array([[1.0, 0.0], [1.0, 0.5], [0.2, 1.0]])
+    model = StructuralModel(M, K, 0.01 * K, iota=iota, ground_mass=[0.25, 0.15, 0.12])
+    assert model.n_ground == 2 and model.iota.shape == (3, 2)
+    dt = 0.002
+    t = dt * np.arange(2001)
+    ag = np.column_stack([_ag(t), 800 * np.sin(2 * np.pi * 2.3 * t) * np.cos(2 * np.pi * 0.7 * t)])
+    y = _lsim_reference(model, ag, dt)
+    scale = np.abs(y).max()
+    # relative error at dt = 2 ms, omega_max dt = 0.07 (measured for the lumped / full mass)
+    for name, params, interpolate, bound in (("rk4", {}, True, 1e-7),  # 3.0e-8 / 2.7e-8
+                                             ("rk4", {"storage": "banded"}, True, 1e-7),  # 3.0e-8 / 2.7e-8
+                                             ("rosenbrock3", {}, True, 1e-5),  # 3.1e-6 / 3.4e-6
+                                             ("newmark", {}, True, 1.5e-3),  # 4.1e-4 / 4.5e-4
+                                             ("cr", {}, False, 1.5e-3),  # 4.7e-4 / 4.9e-4
+                                             ("rk4", {}, False, 3e-2)):  # held: 1.1e-2 / 1.0e-2
+        err = np.abs(_ground_run(name, model, ag, dt, interpolate, **params) - y).max() / scale
+        assert err < bound, (name, params, interpolate, err)
+    it = make_integrator("rk4", model, dt)
+    with pytest.raises(ValueError, match="2 components"):
+        it.step_ground(1.0, np.zeros(0))
+
+
+# ------------------------------------------------------------------------------------ plug-in integrators
+def test_make_integrator_with_a_registered_plug_in():
+    import marths.registry
+    from marths.substructure.integrators import CentralDifference
+
+    class MyScheme(CentralDifference):
+        name = "my-scheme"
+        describe = "a plug-in: the central difference under another name (explicit, 2nd order, conditionally stable)"
+
+        def __init__(self, model, dt, *, gain: float = 1.0, **kw):
+            self.gain = float(gain)
+            super().__init__(model, dt, **kw)
+
+    model = sdof_chapter7()
+    with pytest.raises(ConfigError, match="unknown integrator 'my-scheme'"):
+        make_integrator("my-scheme", model, 1e-3)
+    marths.registry.register_integrator("my-scheme", MyScheme)
+    try:
+        it = make_integrator("my-scheme", model, 1e-3, gain=2.0, storage="dense")
+        assert type(it) is MyScheme and it.gain == 2.0 and it.storage == "dense"
+        assert describe("my-scheme") == MyScheme.describe
+        ag = prepare_record(load_record("elcentro"), DT, 0.1, duration=1.0)
+        ref = make_integrator("cdm", model, 1e-3)
+        for k in range(ag.size):
+            it.step_ground(ag[k], np.zeros(1))
+            ref.step_ground(ag[k], np.zeros(1))
+        assert np.array_equal(it.u, ref.u)
+        with pytest.raises(ConfigError, match="has no parameter 'bogus'"):
+            make_integrator("my-scheme", model, 1e-3, bogus=1)
+        with pytest.raises(ConfigError, match=r"unknown integrator 'rk5' \(known: cdm, .*rosenbrock3, my-scheme\)"):
+            make_integrator("rk5", model, 1e-3)
+        assert type(make_integrator("RK4", model, 1e-3)).__name__ == "RK4"  # built-in names come first
+    finally:
+        marths.registry.unregister("integrator", "my-scheme")
+    assert "my-scheme" not in marths.registry.names("integrator")
+    with pytest.raises(ConfigError, match="unknown integrator 'my-scheme'"):
+        make_integrator("my-scheme", model, 1e-3)

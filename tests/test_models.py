@@ -317,3 +317,55 @@ def test_sdof_chapter7_and_its_partition():
     part = partition(full, p.k_exp)
     assert part.numerical.K[0, 0] == pytest.approx(p.k_num)
     assert np.array_equal(sdof_chapter7(p, interface_dof=2).T[0], [0, 0, 1, 0, 0, 0])
+
+
+# ------------------------------------------------------------------------- ground components and ground mass
+def test_iota_one_or_several_ground_components():
+    K = np.diag([2.0, 2.0, 2.0])
+    one = StructuralModel(np.eye(3), K)
+    assert one.n_ground == 1 and one.iota.shape == (3,) and one.iota_matrix.shape == (3, 1)
+    col = StructuralModel(np.eye(3), K, iota=[[1.0], [0.5], [0.0]])  # a column is one component
+    assert col.n_ground == 1 and col.iota.tolist() == [1.0, 0.5, 0.0]
+    two = StructuralModel(np.eye(3), K, iota=[[1, 0], [0, 1], [0.5, 0.5]])
+    assert two.n_ground == 2 and two.iota_matrix.tolist() == [[1, 0], [0, 1], [0.5, 0.5]]
+    assert StructuralModel([[1.0]], [[1.0]], iota=[[1.0, 0.0, 0.3]]).n_ground == 3  # one DOF, three components
+    with pytest.raises(ConfigError, match=r"iota has shape \(3, 4\)"):
+        StructuralModel(np.eye(3), K, iota=np.ones((3, 4)))
+    with pytest.raises(ConfigError, match="iota has 2 entries, expected 3"):
+        StructuralModel(np.eye(3), K, iota=[1.0, 1.0])
+    assert "n_ground=2" in repr(two) and "n_ground" not in repr(one)
+
+
+def test_ground_mass_default_lumped_and_replace():
+    M = np.diag([2.0, 1.0])
+    m = StructuralModel(M, np.eye(2), iota=[1.0, 1.0])
+    assert m.ground_mass_default and m.ground_mass is m.M
+    assert m.ground_load(10.0) == pytest.approx([-20.0, -10.0])  # -M iota ag by hand
+    g = m.replace(ground_mass=[3.0, 0.5], iota=[[1.0, 0.0], [0.0, 1.0]])
+    assert not g.ground_mass_default and np.array_equal(g.ground_mass, np.diag([3.0, 0.5]))
+    assert g.ground_load([10.0, 4.0]) == pytest.approx([-30.0, -2.0])
+    assert np.array_equal(g.replace(K=2 * np.eye(2)).ground_mass, np.diag([3.0, 0.5]))  # carried
+    assert g.replace(K=2 * np.eye(2)).n_ground == 2
+    assert np.array_equal(m.replace(M=2 * M).ground_mass, 2 * M)  # the default follows M
+    with pytest.raises(ConfigError, match="ground_mass has 3 lumped masses, expected 2"):
+        m.replace(ground_mass=[1.0, 1.0, 1.0])
+    with pytest.raises(ConfigError, match="ground_mass is not symmetric"):
+        m.replace(ground_mass=[[1.0, 0.2], [0.0, 1.0]])
+    with pytest.raises(ConfigError, match="ground acceleration has 1 components, the model has 2"):
+        g.ground_load(1.0)
+
+
+def test_iota_with_ground_components_from_npz_and_csv(tmp_path):
+    M, K, C = _mats()
+    iota = np.array([[1.0, 0.0], [1.0, 0.2], [0.5, 1.0], [0.0, 1.0]])
+    np.savez(tmp_path / "s.npz", M=M, K=K, C=C, iota=iota)
+    model = from_matrices(tmp_path / "s.npz")
+    assert model.n_ground == 2 and np.array_equal(model.iota_matrix, iota)
+    for name, A in (("M", M), ("K", K), ("iota", iota)):
+        np.savetxt(tmp_path / f"{name}.csv", A, delimiter=",", fmt="%.17g")
+    assert np.array_equal(from_matrices(tmp_path).iota_matrix, iota)
+    np.savetxt(tmp_path / "iota.csv", iota[:, :1], delimiter=",")  # one column: one component
+    assert from_matrices(tmp_path).n_ground == 1
+    np.savetxt(tmp_path / "iota.csv", np.ones((4, 4)), delimiter=",")
+    with pytest.raises(ConfigError, match=r"iota in '.*iota.csv' has shape \(4, 4\)"):
+        from_matrices(tmp_path)

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..blocks import Signals
+from ..platform.signals import PLATFORM_DOFS
 from ..errors import ConfigError
 
 
@@ -81,7 +82,7 @@ def _ff_fb(r, y, hist, coef, dt, d, A, B, C, x, xn, e, ufb, u):
 
 
 #: the default DOFs of the compensators: the six Cartesian DOFs of the LBCB (mm, rad)
-CARTESIAN_DOFS = Signals(("ux", "uy", "uz", "rx", "ry", "rz"), ("mm", "mm", "mm", "rad", "rad", "rad"))
+CARTESIAN_DOFS = PLATFORM_DOFS
 
 #: taps of the backward differences (6.14)-(6.16) on r[k], r[k-1], ..., r[k-4], before division by dt^p
 _BD_TAPS = np.array([[1.0, 0.0, 0.0, 0.0, 0.0],

@@ -37,6 +37,32 @@ def cartesian_plant(actuators, J_act: np.ndarray, dt: float) -> StateSpace:
     return StateSpace(A, Bq @ J_act, Jinv @ Cq, np.zeros((6, 6)), dt)
 
 
+def setup_plant(setup, model, dt: float, command_map=None) -> StateSpace:
+    """The plant in the setup's DOFs, G_u(z) = J^+ G_q(z) J with J = dq/du at home (eq. 5.75 for any setup).
+
+    ``model`` is the actuator-space plant q -> strokes as a python-control discrete system (``plant.lti()``) at
+    ``dt``; commands go through the linearized inverse (q = J u) and strokes come back through the linearized forward
+    transformation (u = J^+ q; J^-1 when square). With a command map A (calibration), the plant is G_u A.
+    """
+    n = len(setup.dofs)
+    J = np.asarray(setup.jacobian(np.zeros(n)), float)
+    if J.shape != (len(setup.actuators), n):
+        raise DesignError(f"the setup's Jacobian is {J.shape}, expected ({len(setup.actuators)}, {n})")
+    Jp = np.linalg.inv(J) if J.shape[0] == J.shape[1] else np.linalg.pinv(J)
+    A, B, C, D = (np.asarray(m, float) for m in (model.A, model.B, model.C, model.D))
+    if B.shape[1] != J.shape[0] or C.shape[0] != J.shape[0]:
+        raise DesignError(f"the plant model has {B.shape[1]} inputs and {C.shape[0]} outputs, the setup "
+                          f"{J.shape[0]} actuators")
+    mdt = float(model.dt) if model.dt not in (None, True) else dt
+    if abs(mdt - dt) > 1e-12 * dt:
+        raise DesignError(f"the plant model is sampled at {mdt:g} s, the loop at {dt:g} s")
+    Bu, Cu, Du = B @ J, Jp @ C, Jp @ D @ J
+    if command_map is not None:
+        Acm = np.asarray(command_map, float)
+        Bu, Du = Bu @ Acm, Du @ Acm
+    return StateSpace(A, Bu, Cu, Du, dt)
+
+
 def condensation_matrix(keep: list[int], n: int = 6) -> np.ndarray:
     """T (n x len(keep)) of the kinematic constraint u = T u_bar, eq. (5.121): the DOFs not kept are held at zero."""
     T = np.zeros((n, len(keep)))
@@ -87,14 +113,15 @@ class FeedforwardDesign:
     fit_frf: np.ndarray           # (nf, k, k) the fitted polynomial's response
     condition_max: float          # largest condition number of the plant FRF over the band (rotations in deg)
     fit_error: float              # max over the band of ||fit - inverse||_2 / ||inverse||_2
+    dof_names: tuple = DOF_NAMES
 
     @property
     def condensed(self) -> list[str]:
-        return [DOF_NAMES[i] for i in range(6) if i not in self.keep]
+        return [d for i, d in enumerate(self.dof_names) if i not in self.keep]
 
 
 def design_feedforward(plant: StateSpace, band_hz=(0.1, 20.0), n_freq: int = 200, condense: str = "auto",
-                       condition_limit: float = 1e3) -> FeedforwardDesign:
+                       condition_limit: float = 1e3, dofs=None) -> FeedforwardDesign:
     """Inverse-based MIMO feedforward (Section 6.3) from the plant's frequency response over ``band_hz``.
 
     The inverse FRF K(jw) = G(jw)^-1 (6.4), (6.6) of the plant, condensed if needed (6.17)-(6.18), is fitted entry by
@@ -106,16 +133,16 @@ def design_feedforward(plant: StateSpace, band_hz=(0.1, 20.0), n_freq: int = 200
         raise DesignError(f"compensation.ff_band_hz = [{lo}, {hi}] is out of range (0 < low < high < {0.5 / plant.dt} Hz)")
     f = np.linspace(lo, hi, int(n_freq))
     G = plant.freqresp(f)
-    keep, cond = choose_condensation(G, condense, condition_limit)
+    keep, cond = choose_condensation(G, condense, condition_limit, dofs)
     Gk = G[:, keep][:, :, keep]
     Kinv = np.linalg.inv(Gk)
     wts = 1.0 / np.linalg.norm(Kinv, ord=2, axis=(1, 2)) ** 2
     coef_k = fit_polynomial_inverse(Kinv, f, wts)
     fit = polynomial_response(coef_k, f)
     err = float(np.max(np.linalg.norm(fit - Kinv, ord=2, axis=(1, 2)) / np.linalg.norm(Kinv, ord=2, axis=(1, 2))))
-    T = condensation_matrix(keep)
+    T = condensation_matrix(keep, G.shape[1])
     coef = np.einsum("ik,klp,jl->ijp", T, coef_k, T)
-    return FeedforwardDesign(coef, keep, f, Kinv, fit, cond, err)
+    return FeedforwardDesign(coef, keep, f, Kinv, fit, cond, err, DOF_NAMES if dofs is None else dofs.names)
 
 
 @dataclass(frozen=True)
@@ -176,7 +203,8 @@ def _riccati(fun, *args):
         return fun(*args, method="scipy")
 
 
-def design_lqg(plant: StateSpace, params: LQGParameters = LQGParameters(), keep: list[int] | None = None) -> LQGDesign:
+def design_lqg(plant: StateSpace, params: LQGParameters = LQGParameters(), keep: list[int] | None = None,
+               dofs=None) -> LQGDesign:
     """Discrete LQG regulator on the tracking error e = y - r (Section 6.4), designed with python-control.
 
     The plant (condensed to the ``keep`` DOFs when given) is augmented with the Kanai-Tajimi input filter and the
@@ -184,13 +212,16 @@ def design_lqg(plant: StateSpace, params: LQGParameters = LQGParameters(), keep:
     Q_bar from Bryson's rule (6.26)-(6.29). Kalman filter: ``dlqe`` with the process noise at the augmented input,
     Q_w = diag(sigma^2) and R_v = q Q_w (6.30)-(6.37). The implemented controller is the LQG of the augmented plant
     with both filters in series, e -> F_out -> LQG -> F_in -> u_fb, so its loop with the plant model is exactly the
-    designed one. Raises :class:`DesignError` when that closed loop is not stable.
+    designed one. Raises :class:`DesignError` when that closed loop is not stable. ``dofs`` (default the platform's
+    six) says which DOFs are rotations: Bryson's rule and the noise variances use the rotation values for them
+    (``theta_o_deg``, ``sigma_theta2_deg2``) and the translation values for the others, in the setup's length unit.
     """
     import control  # design time only
 
-    keep = list(range(6)) if keep is None else list(keep)
-    T = condensation_matrix(keep)
-    rot = _ROT[keep]
+    n = plant.B.shape[1]
+    keep = list(range(n)) if keep is None else list(keep)
+    T = condensation_matrix(keep, n)
+    rot = (_ROT if dofs is None else dofs.rotational())[keep]
     Ag, Bg, Cg = plant.A, plant.B @ T, T.T @ plant.C
     m = len(keep)
     F_in, F_out = shaping_filters(params, m, m, plant.dt)
@@ -224,7 +255,7 @@ def design_lqg(plant: StateSpace, params: LQGParameters = LQGParameters(), keep:
     ])
     Bc = np.vstack([F_out.B, np.zeros((na, m)), np.zeros((ni, m))]) @ T.T
     Cc = T @ np.hstack([np.zeros((m, no)), np.zeros((m, na)), F_in.C])
-    ctrl = StateSpace(Ac, Bc, Cc, np.zeros((6, 6)), plant.dt)
+    ctrl = StateSpace(Ac, Bc, Cc, np.zeros((n, n)), plant.dt)
     eig = closed_loop_eigenvalues(plant, ctrl)
     design = LQGDesign(ctrl, K, L, keep, eig, np.asarray(Ereg), np.asarray(Eest))
     if design.spectral_radius >= 1.0:

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 from ..blocks import Signals
 
-try:
-    from .geometry import CARTESIAN_DOFS
-except ImportError:  # pragma: no cover - during the move of the DOF names
-    CARTESIAN_DOFS = ("ux", "uy", "uz", "rx", "ry", "rz")
+from .geometry import CARTESIAN_DOFS
 
 #: Cartesian DOFs at the motion center: translations in mm, rotations in rad (yaw-pitch-roll, eq. 4.2)
 PLATFORM_DOFS = Signals(CARTESIAN_DOFS, ("mm", "mm", "mm", "rad", "rad", "rad"))

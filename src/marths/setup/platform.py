@@ -17,10 +17,9 @@ import numpy as np
 from ..blocks import Signals
 from ..errors import ConfigError
 from ..platform.geometry import Platform, load_preset
+from ..platform.signals import PLATFORM_DOFS as DOFS
+from ..platform.signals import PLATFORM_FORCES as FORCES
 from ..platform.transforms import CartesianTransforms
-
-DOFS = Signals(("ux", "uy", "uz", "rx", "ry", "rz"), ("mm", "mm", "mm", "rad", "rad", "rad"))
-FORCES = Signals(("fx", "fy", "fz", "mx", "my", "mz"), ("kN", "kN", "kN", "kN mm", "kN mm", "kN mm"))
 
 
 class PlatformSetup:

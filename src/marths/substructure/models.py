@@ -2,11 +2,17 @@
 
 A :class:`StructuralModel` is the discretized reference or numerical structure
 
-    M u'' + C u' + r(u) = p - L f_if,        p = -M iota ug''                                  (2.1), (2.10)
+    M u'' + C u' + r(u) = p - L f_if,        p = -M_g iota ug''                                (2.1), (2.10)
     r(u) = K u + B^T s(B u)                  (linear part K, restoring law s on the deformations d = B u)
 
 with the interface forces f_if measured on the experimental substructure entering at the interface DOFs
 (L = the n x n_if scatter matrix of ``interface_dofs``, eq. 2.10 with g_b^N = -g_b^E, eq. 2.9).
+
+Ground motion: ``iota`` is (n,) for one ground component or (n, n_g) for n_g <= 3 components (ug'' then has n_g
+entries); ``ground_mass`` M_g is M itself by default. A numerical substructure cut from a reference structure
+(:func:`partition`) carries the REFERENCE mass as M_g: the specimen on the fixed base of the laboratory does not
+develop the ground inertia -M^E iota ug'' of its own mass, so the numerical part has to apply it (p^N of 2.10 is the
+reference's p, while M^N = M - L M^E L^T).
 
 Interface and the platform's Cartesian DOFs (compatibility 2.6, equilibrium 2.9)
 -------------------------------------------------------------------------------
@@ -26,7 +32,7 @@ Restoring laws and topology
 ``law`` (from :mod:`.laws`) acts on element deformations d = B u: ``B = None`` one element per DOF (d = u);
 ``B = "chain"`` a shear building, d_0 = u_0, d_i = u_i - u_{i-1} (story drifts), with story forces assembled as
 r_i = s_i - s_{i+1}; or any (n_el, n) matrix. The chain is evaluated by numba kernels in O(n) and its tangent
-B^T diag(k_t) B is tridiagonal, which the integrators exploit (see :mod:`.schemes`).
+B^T diag(k_t) B is tridiagonal, which the integrators exploit (see :mod:`.integrators`).
 """
 
 from __future__ import annotations
@@ -190,7 +196,7 @@ def natural_frequencies(M: np.ndarray, K: np.ndarray, count: int | None = None,
 
 # --------------------------------------------------------------------------------------------------- the model
 class StructuralModel:
-    """M u'' + C u' + K u + B^T s(B u) = -M iota ug'' - L f_if; see the module docstring.
+    """M u'' + C u' + K u + B^T s(B u) = -M_g iota ug'' - L f_if; see the module docstring.
 
     Parameters
     ----------
@@ -199,14 +205,16 @@ class StructuralModel:
     C : (n, n) damping (kN s/mm); default zero
     law : :class:`~marths.substructure.laws.RestoringLaw` acting on d = B u (its state is copied per integrator)
     B : None (one element per DOF), ``"chain"`` (story drifts of a shear building) or an (n_el, n) matrix
-    iota : (n,) ground-motion influence vector, default ones
+    iota : (n,) ground-motion influence vector (one ground component), or (n, n_g) matrix for n_g <= 3 components;
+        default ones (n,). ``iota`` keeps the (n,) form for one component; ``iota_matrix`` is always (n, n_g)
+    ground_mass : (n, n) or (n,) lumped mass M_g of the ground load p = -M_g iota ug''; default M itself
     interface_dofs : model DOF indices that are interface DOFs (may be empty: a stand-alone model)
     cartesian_map : Cartesian index per interface DOF, or the (n_if, 6) matrix T; default DOF i -> Cartesian i
     name : label
     """
 
     def __init__(self, M, K=None, C=None, *, law: RestoringLaw | None = None, B=None, iota=None,
-                 interface_dofs=(), cartesian_map=None, name: str = "model"):
+                 interface_dofs=(), cartesian_map=None, name: str = "model", ground_mass=None):
         M = _square("M", M)
         n = M.shape[0]
         _symmetric("M", M)
@@ -245,10 +253,18 @@ class StructuralModel:
         else:
             self.topology = "linear"
             self.B = None
-        iota = np.ones(n) if iota is None else np.asarray(iota, dtype=float).ravel()
-        if iota.shape != (n,):
-            raise ConfigError(f"iota has {iota.size} entries, expected {n}")
-        self.iota = iota
+        self.iota = _iota(iota, n)
+        if ground_mass is None:
+            self._ground_mass = None
+        else:
+            Mg = np.asarray(ground_mass, dtype=float)
+            if Mg.ndim == 1:
+                if Mg.shape != (n,):
+                    raise ConfigError(f"ground_mass has {Mg.size} lumped masses, expected {n}")
+                Mg = np.diag(Mg)
+            Mg = _square("ground_mass", Mg, n)
+            _symmetric("ground_mass", Mg)
+            self._ground_mass = Mg
         idx = np.asarray(interface_dofs, dtype=int).ravel()
         if idx.size and (idx.min() < 0 or idx.max() >= n):
             raise ConfigError(f"interface_dofs {idx.tolist()} out of range 0..{n - 1}")
@@ -266,6 +282,38 @@ class StructuralModel:
     @property
     def n_if(self) -> int:
         return self.interface_dofs.size
+
+    @property
+    def iota_matrix(self) -> np.ndarray:
+        """iota as an (n, n_g) matrix, one column per ground component (a view of ``iota``)."""
+        return self.iota.reshape(self.n_dof, -1)
+
+    @property
+    def n_ground(self) -> int:
+        """Number of ground-acceleration components (columns of ``iota_matrix``)."""
+        return 1 if self.iota.ndim == 1 else self.iota.shape[1]
+
+    @property
+    def ground_mass(self) -> np.ndarray:
+        """M_g of the ground load p = -M_g iota ug'' (M itself unless given)."""
+        return self.M if self._ground_mass is None else self._ground_mass
+
+    @property
+    def ground_mass_default(self) -> bool:
+        """True when the ground mass is M itself (no ``ground_mass`` given)."""
+        return self._ground_mass is None
+
+    def ground_load(self, ag, out: np.ndarray | None = None) -> np.ndarray:
+        """p = -M_g iota ag for one sample ``ag`` (float, or (n_g,)); not for the hot path (the integrators
+        precompute -M_g iota)."""
+        ag = np.asarray(ag, dtype=float).reshape(-1)
+        if ag.size != self.n_ground:
+            raise ConfigError(f"ground acceleration has {ag.size} components, the model has {self.n_ground}")
+        p = -(self.ground_mass @ (self.iota_matrix @ ag))
+        if out is None:
+            return p
+        out[:] = p
+        return out
 
     @property
     def is_linear(self) -> bool:
@@ -313,17 +361,40 @@ class StructuralModel:
         return natural_frequencies(self.M, self.K0)
 
     def replace(self, **changes) -> "StructuralModel":
-        """A copy with some constructor arguments changed (M, K, C, law, B, iota, interface_dofs, ...)."""
+        """A copy with some constructor arguments changed (M, K, C, law, B, iota, ground_mass, interface_dofs, ...).
+
+        A default ground mass (M itself) stays the default: it follows a changed M.
+        """
         args = dict(M=self.M, K=self.K, C=self.C, law=self.law, iota=self.iota, interface_dofs=self.interface_dofs,
-                    cartesian_map=self.T, name=self.name,
+                    cartesian_map=self.T, name=self.name, ground_mass=self._ground_mass,
                     B={"chain": "chain", "general": self.B}.get(self.topology))
         args.update(changes)
         return StructuralModel(args.pop("M"), args.pop("K"), args.pop("C"), **args)
 
     def __repr__(self):
         kind = "linear" if self.law is None else f"{self.law.name} ({self.topology})"
+        ground = "" if self.n_ground == 1 else f", n_ground={self.n_ground}"
         return (f"StructuralModel({self.name!r}, n_dof={self.n_dof}, {kind}, "
-                f"interface_dofs={self.interface_dofs.tolist()})")
+                f"interface_dofs={self.interface_dofs.tolist()}{ground})")
+
+
+def _iota(iota, n: int, where: str = "") -> np.ndarray:
+    """iota as (n,) (one ground component) or (n, n_g), n_g = 2 or 3; a row or a column of n values is (n,)."""
+    if iota is None:
+        return np.ones(n)
+    a = np.asarray(iota, dtype=float)
+    if a.ndim == 2 and a.shape[0] == n and 1 <= a.shape[1] <= 3:
+        a = a[:, 0].copy() if a.shape[1] == 1 else a.copy()
+    elif a.ndim <= 1 or (a.ndim == 2 and 1 in a.shape):
+        a = a.ravel()
+        if a.size != n:
+            raise ConfigError(f"iota{where} has {a.size} entries, expected {n} (or an ({n}, n_g) matrix, n_g <= 3)")
+    else:
+        raise ConfigError(f"iota{where} has shape {a.shape}, expected ({n},) or ({n}, n_g) with n_g <= 3 ground "
+                          "components")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"iota{where} has non-finite entries")
+    return a
 
 
 # -------------------------------------------------------------------------------------------- damping helpers
@@ -454,7 +525,8 @@ def from_matrices(path: str | os.PathLike, *, zeta: float | None = None, freqs_h
 
     NPZ: arrays ``M``, ``K``, optional ``C``, optional ``iota``. Folder: ``M.csv``, ``K.csv``, optional ``C.csv``,
     optional ``iota.csv`` (comma, semicolon, tab or space separated; ``#`` starts a comment). M may be a row of lumped
-    masses. Without C, ``zeta`` gives Rayleigh damping at ``freqs_hz`` (default the first two modes); neither: C = 0.
+    masses; iota is n values (one ground component) or an n x n_g matrix (n_g <= 3 components, one per column).
+    Without C, ``zeta`` gives Rayleigh damping at ``freqs_hz`` (default the first two modes); neither: C = 0.
     Every problem is a one-line :class:`~marths.errors.ConfigError` naming the file.
     """
     p = Path(path)
@@ -504,9 +576,7 @@ def from_matrices(path: str | os.PathLike, *, zeta: float | None = None, freqs_h
     else:
         C = np.zeros((n, n))
     if iota is None and "iota" in arrays:
-        iota = arrays["iota"].ravel()
-        if iota.size != n:
-            raise ConfigError(f"iota{where['iota']} has {iota.size} entries, expected {n}")
+        iota = _iota(arrays["iota"], n, where["iota"])  # (n,) or (n, n_g): one column per ground component
     return StructuralModel(M, K, C, iota=iota, interface_dofs=interface_dofs, cartesian_map=cartesian_map,
                            name=name or p.stem)
 
@@ -514,49 +584,120 @@ def from_matrices(path: str | os.PathLike, *, zeta: float | None = None, freqs_h
 # ------------------------------------------------------------------------------------------------ partitioning
 @dataclass
 class Partition:
-    """A reference structure split into a numerical part and a linear experimental part (7.12)-(7.13).
+    """A reference structure split into a numerical part and a linear experimental part (2.3)-(2.11), (7.12)-(7.13).
 
-    ``numerical`` carries all of M and C (7.10)-(7.11) and K^N = K - L K^E L^T; the experimental substructure is
-    represented by its stiffness ``k_exp`` (K^E, n_if x n_if) at the interface DOFs: r(u) = r^N(u) + L K^E u_if.
+    The experimental substructure is represented by its mass ``m_exp`` (M^E), damping ``c_exp`` (C^E) and stiffness
+    ``k_exp`` (K^E), each n_if x n_if at the interface DOFs; ``numerical`` carries M^N = M - L M^E L^T,
+    C^N = C - L C^E L^T, K^N = K - L K^E L^T (with M^E = C^E = 0 these are (7.10)-(7.13): all of M and C stay
+    numerical) and the reference's ground mass, so that numerical + g_b^E of the experimental part is the reference.
     """
 
     reference: StructuralModel
     numerical: StructuralModel
     k_exp: np.ndarray
+    m_exp: np.ndarray | None = None
+    c_exp: np.ndarray | None = None
 
-    def experimental_force(self, u_if: np.ndarray) -> np.ndarray:
-        """g_b^E of a linear experimental substructure at the interface displacements (7.15)."""
-        return self.k_exp @ u_if
+    def __post_init__(self):
+        n_if = np.shape(self.k_exp)[0]
+        if self.m_exp is None:
+            self.m_exp = np.zeros((n_if, n_if))
+        if self.c_exp is None:
+            self.c_exp = np.zeros((n_if, n_if))
+
+    def experimental_force(self, u_if: np.ndarray, v_if: np.ndarray | None = None, a_if: np.ndarray | None = None,
+                           out: np.ndarray | None = None) -> np.ndarray:
+        """g_b^E = K^E u_if + C^E v_if + M^E a_if of the linear experimental substructure (2.11, 7.15).
+
+        ``v_if`` / ``a_if`` left out count as zero; ``out`` (n_if,) receives the result without allocation when
+        only ``u_if`` is given.
+        """
+        if out is None:
+            f = self.k_exp @ u_if
+        else:
+            f = np.dot(self.k_exp, u_if, out=out)
+        if v_if is not None and np.any(self.c_exp):
+            f += self.c_exp @ v_if
+        if a_if is not None and np.any(self.m_exp):
+            f += self.m_exp @ a_if
+        return f
 
 
-def partition(reference: StructuralModel, k_exp, interface_dofs=None, cartesian_map=None) -> Partition:
-    """Split ``reference`` at ``interface_dofs`` (default its own) into numerical + experimental parts (7.12)-(7.13).
+def _interface_matrix(name: str, A, n_if: int, default_zero: bool = False) -> np.ndarray:
+    if A is None and default_zero:
+        return np.zeros((n_if, n_if))
+    A = np.asarray(A, dtype=float)
+    if A.ndim == 0:
+        A = A * np.eye(n_if)
+    if A.shape != (n_if, n_if):
+        raise ConfigError(f"{name} has shape {A.shape}, expected ({n_if}, {n_if})")
+    if not np.all(np.isfinite(A)):
+        raise ConfigError(f"{name} has non-finite entries")
+    return A
 
-    ``k_exp`` is the experimental substructure's (initial) stiffness at the interface DOFs: a scalar for one
-    interface DOF, or an (n_if, n_if) matrix; k0 = k^N + k^E (7.13). Mass and damping stay numerical. A restoring
-    law of the reference stays in the numerical part; K^E is taken off its linear part.
+
+def _definite(A: np.ndarray, semi: bool) -> tuple[bool, float]:
+    w = np.linalg.eigvalsh(0.5 * (A + A.T))
+    scale = max(np.abs(w).max(), 1e-300)
+    return ((w.min() >= -1e-9 * scale) if semi else (w.min() > 1e-12 * scale)), float(w.min())
+
+
+def partition(reference: StructuralModel, k_exp, interface_dofs=None, cartesian_map=None, *, c_exp=None,
+              m_exp=None) -> Partition:
+    """Split ``reference`` at ``interface_dofs`` (default its own) into numerical + experimental parts (2.3)-(2.11).
+
+    ``k_exp``, ``c_exp``, ``m_exp`` are the experimental substructure's (initial) stiffness, damping and mass at the
+    interface DOFs: a scalar for one interface DOF, or an (n_if, n_if) matrix; damping and mass default to zero
+    (7.12)-(7.13). They are taken off the reference: M^N = M - L M^E L^T, C^N = C - L C^E L^T, K^N = K - L K^E L^T
+    (k0 = k^N + k^E, 7.13). The numerical model's ground mass is the reference's (M by default): the specimen does
+    not develop the ground inertia of its own mass on the laboratory's fixed base. A restoring law of the reference
+    stays in the numerical part; K^E is taken off its linear part (and its initial stiffness K0 is checked).
+    Refused (ConfigError naming the matrix) when M^N is not positive definite or C^N, K^N are not positive
+    semi-definite.
     """
     idx = reference.interface_dofs if interface_dofs is None else np.asarray(interface_dofs, int).ravel()
     n_if = idx.size
     if n_if == 0:
         raise ConfigError("partition needs at least one interface DOF")
-    KE = np.asarray(k_exp, dtype=float)
-    if KE.ndim == 0:
-        KE = KE * np.eye(n_if)
-    if KE.shape != (n_if, n_if):
-        raise ConfigError(f"k_exp has shape {KE.shape}, expected ({n_if}, {n_if})")
+    if idx.min() < 0 or idx.max() >= reference.n_dof:
+        raise ConfigError(f"interface_dofs {idx.tolist()} out of range 0..{reference.n_dof - 1}")
+    KE = _interface_matrix("k_exp", k_exp, n_if)
+    CE = _interface_matrix("c_exp", c_exp, n_if, default_zero=True)
+    ME = _interface_matrix("m_exp", m_exp, n_if, default_zero=True)
+    _symmetric("c_exp", CE)
+    _symmetric("m_exp", ME)
     L = np.zeros((reference.n_dof, n_if))
     L[idx, np.arange(n_if)] = 1.0
+    MN = reference.M - L @ ME @ L.T
+    CN = reference.C - L @ CE @ L.T
+    KN = reference.K - L @ KE @ L.T
+    ok, wmin = _definite(MN, semi=False)
+    if not ok:
+        raise ConfigError(f"m_exp is too large for the reference mass: M^N = M - L M^E L^T is not positive "
+                          f"definite (smallest eigenvalue {wmin:.3g})")
+    if np.any(CE):
+        ok, wmin = _definite(CN, semi=True)
+        if not ok:
+            raise ConfigError(f"c_exp is larger than the reference damping: C^N = C - L C^E L^T is not positive "
+                              f"semi-definite (smallest eigenvalue {wmin:.3g})")
+    if reference.law is None:
+        ok, wmin = _definite(KN, semi=True)
+        what = "K^N = K - L K^E L^T"
+    else:
+        ok, wmin = _definite(reference.K0 - L @ KE @ L.T, semi=True)
+        what = "the initial stiffness K0^N = K0 - L K^E L^T"
+    if not ok:
+        raise ConfigError(f"k_exp is larger than the reference stiffness: {what} is not positive semi-definite "
+                          f"(smallest eigenvalue {wmin:.3g})")
     cmap = reference.T if (cartesian_map is None and interface_dofs is None) else cartesian_map
-    numerical = reference.replace(K=reference.K - L @ KE @ L.T, interface_dofs=idx, cartesian_map=cmap,
-                                  name=f"{reference.name} (numerical part)")
-    if numerical.law is None:
-        w = np.linalg.eigvalsh(0.5 * (numerical.K + numerical.K.T))
-        if w.min() < -1e-9 * max(np.abs(w).max(), 1e-300):
-            raise ConfigError("k_exp is larger than the reference stiffness: K^N = K - K^E is not positive "
-                              "semi-definite")
+    changes = dict(K=KN, interface_dofs=idx, cartesian_map=cmap, name=f"{reference.name} (numerical part)")
+    if np.any(ME):
+        changes.update(M=MN, ground_mass=reference.ground_mass)
+    if np.any(CE):
+        changes["C"] = CN
+    numerical = reference.replace(**changes)
     ref = reference.replace(interface_dofs=idx, cartesian_map=numerical.T)
-    return Partition(ref, numerical, KE)
+    return Partition(ref, numerical, KE, ME, CE)
 
 
 def sdof_chapter7(params=None, interface_dof: int = 0, reference: bool = False) -> StructuralModel:

@@ -326,29 +326,37 @@ def truncate(H, keep) -> np.ndarray:
     return np.asarray(H)[:, keep][:, :, keep]
 
 
-def choose_condensation(frf: np.ndarray, mode: str = "auto", condition_limit: float = 1e3) -> tuple[list[int], float]:
+def choose_condensation(frf: np.ndarray, mode: str = "auto", condition_limit: float = 1e3,
+                        dofs=None) -> tuple[list[int], float]:
     """DOFs to keep in the inverse model, and the largest condition number of the plant FRF over the band.
 
     ``mode`` is ``"auto"`` (condense the weakest DOF when the FRF's condition number exceeds ``condition_limit``),
     ``"none"``, or a DOF name (``"uz"``) to condense that DOF regardless. The weakest DOF is the one that dominates the
     input direction of the smallest singular value at the frequency of the worst condition number (Section 6.3.2).
+    ``dofs`` (a :class:`marths.blocks.Signals`, default the platform's six) names the FRF's DOFs and says which are
+    rotations (compared in degrees, as the thesis does).
     """
-    scale = np.where(_ROT, 1.0 / np.radians(1.0), 1.0)  # compare rotations in deg, as the thesis does
+    n = frf.shape[1]
+    names = DOF_NAMES if dofs is None else dofs.names
+    rot = _ROT if dofs is None else dofs.rotational()
+    if len(names) != n:
+        raise DesignError(f"the plant FRF has {n} DOFs, {len(names)} DOF names are given")
+    scale = np.where(rot, 1.0 / np.radians(1.0), 1.0)  # compare rotations in deg, as the thesis does
     G = frf / scale[None, None, :] * scale[None, :, None]
     sv = np.linalg.svd(G, compute_uv=False)
     cond = sv[:, 0] / sv[:, -1]
     worst = float(np.max(cond))
-    if mode == "none" or (mode == "auto" and worst <= condition_limit):
-        return list(range(6)), worst
+    if mode == "none" or (mode == "auto" and worst <= condition_limit) or (mode == "auto" and n == 1):
+        return list(range(n)), worst
     if mode == "auto":
         k = int(np.argmax(cond))
         _, _, Vh = np.linalg.svd(G[k])
         drop = int(np.argmax(np.abs(Vh[-1])))
     else:
-        if mode not in DOF_NAMES:
-            raise DesignError(f"compensation.condense = '{mode}' is not allowed (auto, none, {', '.join(DOF_NAMES)})")
-        drop = DOF_NAMES.index(mode)
-    return [i for i in range(6) if i != drop], worst
+        if mode not in names:
+            raise DesignError(f"compensation.condense = '{mode}' is not allowed (auto, none, {', '.join(names)})")
+        drop = names.index(mode)
+    return [i for i in range(n) if i != drop], worst
 
 
 def truncation(H, mode: str = "auto", condition_limit: float = 10.0) -> dict:
