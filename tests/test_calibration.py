@@ -210,7 +210,7 @@ def test_prescribed_motion_plays_its_samples():
     sub = PrescribedMotion(U)
     seen = [sub.target.copy()]
     for _ in range(3):
-        sub.step(0.0, np.zeros(6))
+        sub.step(0.0, 0.0, np.zeros(6))
         seen.append(sub.target.copy())
     assert np.array_equal(np.array(seen), np.vstack([U, U[-1:]]))   # held at the last sample
     assert sub.state[0] == 3

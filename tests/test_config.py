@@ -30,7 +30,7 @@ def test_toml_file_and_overrides(tmp_path):
     ("[record]\nscale = 'big'\n", r"record.scale = 'big' must be a number"),
     ("[record]\nscale = -0.1\n", r"record.scale = -0.1 is out of range \(0, 5\]"),
     ("[structure]\nzeta = 1.0\n", r"structure.zeta = 1 is out of range \[0, 1\)"),
-    ("[compensation]\nmode = 'pid'\n", r"compensation.mode = 'pid' is not allowed \(one of none, ff, ff\+fb\)"),
+    ("[compensation]\nmode = 'pid'\n", r"compensation.mode = 'pid' is not allowed \(one of none, ff, ff\+fb, lti"),
     ("[compensation]\nff_band_hz = [20, 5]\n", r"compensation.ff_band_hz = \[20, 5\] is out of range"),
     ("[loop]\nseed = 1.5\n", r"loop.seed = 1.5 must be an integer"),
     ("[loop]\npace = 1\n", r"loop.pace = 1 must be true or false"),

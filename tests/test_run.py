@@ -9,7 +9,6 @@ from scipy.integrate import solve_ivp
 
 import marths
 from marths.config import load_config
-from marths.loop import CHANNELS
 from marths.procedures.hybrid_test import build
 from marths.loop import HybridLoop
 from marths.records import load_record, prepare_record
@@ -62,7 +61,7 @@ def test_hybrid_response_matches_the_reference_structure(elcentro10):
     c = 2 * sub_cfg["zeta"] * w * m
     k = sub_cfg["k_num"] + r.config["specimen"]["k_ux_ux"]
     t = r.data["time"]
-    ag = r.data["ground_accel"]
+    ag = r.data["ground_accel"][:, 0]
     sol = solve_ivp(lambda tt, x: [x[1], -np.interp(tt, t, ag) - (c * x[1] + k * x[0]) / m], (0, t[-1]), [0, 0],
                     t_eval=t, rtol=1e-9, atol=1e-9, max_step=1e-3)
     u_ref = sol.y[0]
@@ -75,12 +74,18 @@ def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
     r = elcentro10["ff+fb"]
     rec = read_run(r.output)
     n = r.summary["steps"]
-    for name, (width, _, _) in CHANNELS.items():
-        if name in ("supply_pressure", "actuator_flow"):  # physical plant only
-            assert name not in rec["data"]
+    assert set(rec["data"]) == set(r.channels) | {"time"}
+    assert "supply_pressure" not in rec["data"] and "actuator_flow" not in rec["data"]  # physical plant only
+    assert rec["data"]["time"].shape == (n,)
+    for name, ch in rec["channels"].items():  # every channel 2-D, one name and one unit per column
+        if name == "time":
             continue
         arr = rec["data"][name]
-        assert arr.shape == ((n,) if width == 1 else (n, width)), name
+        assert arr.ndim == 2 and arr.shape == (n, len(ch["columns"])) == (n, len(ch["units"])), name
+    assert rec["channels"]["target"]["columns"] == ["ux", "uy", "uz", "rx", "ry", "rz"]
+    assert rec["channels"]["restoring_force"]["units"][3:] == ["kN mm"] * 3
+    assert rec["channels"]["load_cell"]["columns"] == ["X1", "X2", "Y1", "Z1", "Z2", "Z3"]
+    assert rec["channels"]["ground_accel"]["units"] == ["mm/s^2"]
     assert rec["marths_version"] == marths.__version__
     assert rec["config"]["compensation"]["mode"] == "ff+fb"
     assert rec["metrics"]["ux"]["npae_pct"] == pytest.approx(r.summary["metrics"]["ux"]["npae_pct"])
@@ -94,7 +99,7 @@ def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
 
 def test_stroke_interlock_stops_the_run_and_keeps_the_samples(tmp_path):
     r = quick(tmp_path, record={"scale": 5.0, "duration": 10.0}, compensation={"mode": "none"})
-    assert r.aborted and "stroke command" in r.abort_reason and "outside its limits" in r.abort_reason
+    assert r.aborted and "actuator" in r.abort_reason and "outside its limits" in r.abort_reason
     n = r.summary["steps"]
     assert 0 < n < 10001
     rec = read_run(r.output)
@@ -126,7 +131,7 @@ def test_nan_from_a_sensor_stops_the_run_and_names_the_channel(tmp_path):
     loop = HybridLoop(blocks.substructure, blocks.compensator, blocks.transforms, plant, blocks.ground_accel,
                       cfg["loop"]["dt"], blocks.platform.actuators.stroke_range)
     res = loop.run()
-    assert res.aborted and "sensors channel 4" in res.abort_reason
+    assert res.aborted and f"sensors channel {plant.sensor_channels.names[3]}" in res.abort_reason
     assert res.steps == 500 and res.data["measured"].shape == (500, 6)
     assert np.isfinite(res.data["measured"]).all()
 
@@ -150,7 +155,8 @@ def test_python_api_summary_has_the_cli_json_shape(elcentro10):
 def test_ground_motion_fed_to_the_loop_is_the_scaled_record(elcentro10):
     r = elcentro10["none"]
     ag = prepare_record(load_record("elcentro_1940_ns"), 0.001, 0.1)
-    assert np.array_equal(r.data["ground_accel"], ag)
+    assert r.data["ground_accel"].shape == (len(ag), 1)
+    assert np.array_equal(r.data["ground_accel"][:, 0], ag)
 
 
 def test_calibration_file_corrects_the_rig_it_was_measured_on(tmp_path):

@@ -73,7 +73,7 @@ def free_vibration(params, dt, T=2.0, u0=1.0):
     f = np.zeros(6)
     u = np.empty(n)
     for i in range(n):
-        sub.step(0.0, f)
+        sub.step(0.0, 0.0, f)
         u[i] = sub.state[0]
     t = dt * np.arange(1, n + 1)
     m, c, k = params.mass, params.damping, params.k_num
@@ -104,7 +104,7 @@ def test_static_response_to_constant_force_and_ground_acceleration():
         f[0] = F_
         f[1:] = 7.0  # the other Cartesian forces must be ignored
         for _ in range(int(30.0 / dt)):
-            sub.step(ag_, f)
+            sub.step(ag_, ag_, f)
         assert sub.state[0] == pytest.approx(u_static, rel=1e-6)
         assert abs(sub.state[1]) < 1e-6 * abs(u_static) * p.omega_n
 
@@ -114,7 +114,7 @@ def test_target_vector_and_reset():
     f = np.zeros(6)
     for i in range(20):
         f[0] = 0.1 * np.sin(i)
-        sub.step(500.0, f)
+        sub.step(500.0, 500.0, f)
         assert sub.target[0] == sub.state[0]
         assert np.all(sub.target[1:] == 0.0)
     assert sub.state[0] != 0.0
@@ -127,6 +127,6 @@ def test_target_other_interface_dof():
     f = np.zeros(6)
     f[2] = 1.0
     for _ in range(10):
-        sub.step(0.0, f)
+        sub.step(0.0, 0.0, f)
     assert sub.target[2] == sub.state[0] and sub.state[0] < 0.0
     assert np.all(np.delete(sub.target, 2) == 0.0)

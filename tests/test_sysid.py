@@ -25,7 +25,7 @@ from marths.plant import load_actuator_models
 from marths.platform import load_preset
 from marths.procedures import identification as ident
 from marths.procedures.design import design_from_sysid
-from marths.procedures.hybrid_test import build_plant
+from marths.builtins import build_plant
 from marths.store.controller import load_controller
 from marths.store.sysid import read_sysid
 
@@ -475,6 +475,8 @@ class _WrappedPlant:
     def __init__(self, inner, transform=None, delay=0):
         self.inner, self.transform, self.delay = inner, transform, int(delay)
         self.dt, self.lvdt, self.sensors, self.load_cells = inner.dt, inner.lvdt, inner.sensors, inner.load_cells
+        self.actuators, self.sensor_channels = inner.actuators, inner.sensor_channels
+        self.load_cell_channels = inner.load_cell_channels
         self.pose = inner.pose
         self._buf = np.zeros((self.delay + 1, len(inner.lvdt)))
 

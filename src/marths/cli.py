@@ -72,32 +72,59 @@ def _fmt(x: float, spec: str = ".2f") -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
 
+def _thesis_reference(summary: dict, config: dict, table=None):
+    """Table 7.2/7.3 of the thesis when the run is that scenario (platform setup, El Centro at 3 or 10 %)."""
+    if (summary.get("setup", {}).get("kind", "platform") != "platform" or summary["record"] != "elcentro_1940_ns"
+            or config["record"]["duration"] is not None):
+        return None
+    scale = summary["scale"]
+    if isinstance(scale, list):
+        return None
+    if abs(scale - 0.10) < 1e-12:
+        return ("Table 7.3", THESIS_TABLE_7_3 if table is None else table[0])
+    if abs(scale - 0.03) < 1e-12:
+        return ("Table 7.2", THESIS_TABLE_7_2 if table is None else table[1])
+    return None
+
+
+def _scale_text(scale) -> str:
+    return " + ".join(f"{100 * x:g} %" for x in scale) if isinstance(scale, list) else f"{100 * scale:g} %"
+
+
+def _dof_unit(dofs, name: str) -> str:
+    u = dofs.unit(name)
+    return "deg" if u == "rad" else u
+
+
 def _print_table(result) -> None:
     s = result.summary
     mode = s["compensation"]
     m = s["metrics"]
+    dofs = result.blocks.setup.dofs if result.blocks is not None else None
+    active = [k for k in m if k != "crosstalk_peak"]
     print()
-    print(f"Tracking of u_x: {s['record']} at {100 * s['scale']:g} % of PGA, {result.config['plant']['model']} "
-          f"virtual LBCB, dt = {1000 * s['dt']:g} ms, {s['steps']} steps")
-    ref = None
-    if s["record"] == "elcentro_1940_ns" and abs(s["scale"] - 0.10) < 1e-12:
-        ref = ("Table 7.3", THESIS_TABLE_7_3[mode])
-    elif s["record"] == "elcentro_1940_ns" and abs(s["scale"] - 0.03) < 1e-12:
-        ref = ("Table 7.2", THESIS_TABLE_7_2[mode])
-    head = f"  {'Control strategy':<22} {'NPAE [%]':>9} {'NRMSE [%]':>10}"
+    print(f"Tracking of {', '.join(active) or 'no moving DOF'}: {s['record']} at {_scale_text(s['scale'])} of PGA, "
+          f"{s['setup']['kind']} setup, {result.config['plant']['model']} plant, dt = {1000 * s['dt']:g} ms, "
+          f"{s['steps']} steps")
+    ref = _thesis_reference(s, result.config)
+    head = f"  {'DOF':<8} {'Control strategy':<22} {'NPAE [%]':>9} {'NRMSE [%]':>10}"
     if ref:
         head += f"   thesis {ref[0]}: NPAE / NRMSE [%]"
     print(head)
-    if "ux" in m:
-        line = f"  {STRATEGY[mode]:<22} {_fmt(m['ux']['npae_pct']):>9} {_fmt(m['ux']['nrmse_pct']):>10}"
-        if ref:
-            line += f"   {ref[1][0]:.2f} / {ref[1][1]:.2f}"
+    for d in active:
+        line = (f"  {d:<8} {STRATEGY.get(mode, mode):<22} {_fmt(m[d]['npae_pct']):>9} "
+                f"{_fmt(m[d]['nrmse_pct']):>10}")
+        if ref and mode in ref[1]:
+            line += f"   {ref[1][mode][0]:.2f} / {ref[1][mode][1]:.2f}"
         print(line)
-        ct = m["crosstalk_peak"]
-        print(f"  cross-talk (peak |y - r|): uy {ct['uy_mm']:.3f} mm, uz {ct['uz_mm']:.3f} mm, rx {ct['rx_deg']:.4f} deg, "
-              f"ry {ct['ry_deg']:.4f} deg, rz {ct['rz_deg']:.4f} deg")
-        rms = result.metrics["rms_error"]
-        print("  RMS tracking error: " + ", ".join(f"{k.replace('_', ' ')} {v:.4f}" for k, v in rms.items()))
+    ct = m.get("crosstalk_peak", {})
+    if ct:
+        print("  cross-talk (peak |y - r|): " + ", ".join(f"{k.rsplit('_', 1)[0]} {v:.4g} {k.rsplit('_', 1)[1]}"
+                                                          for k, v in ct.items()))
+    rms = result.metrics.get("rms_error", {})
+    if rms:
+        print("  RMS tracking error: " + ", ".join(f"{k.rsplit('_', 1)[0]} {v:.4g} {k.rsplit('_', 1)[1]}"
+                                                   for k, v in rms.items()))
     t = s["timing"]
     print(f"  loop step: median {_fmt(t['step_us_median'], '.1f')} us, p99 {_fmt(t['step_us_p99'], '.1f')} us, "
           f"real-time factor {_fmt(t['realtime_factor'], '.1f')}")
@@ -109,6 +136,13 @@ def _print_table(result) -> None:
         print(f"  figure: {f}")
 
 
+def _banner(cfg: dict, mode: str | None = None) -> str:
+    rec = cfg["record"]
+    names = rec["name"] if isinstance(rec["name"], str) else " + ".join(rec["name"])
+    return (f"marths {__version__}: {names} at {_scale_text(rec['scale'])} of PGA, compensation "
+            f"{mode or cfg['compensation']['mode']}, {cfg['setup']['kind']} setup, {cfg['plant']['model']} plant\n")
+
+
 def cmd_run(args) -> int:
     from .config import load_config
     from .procedures.hybrid_test import run
@@ -116,8 +150,7 @@ def cmd_run(args) -> int:
     cfg = load_config(args.config, _overrides(args))
     progress = _Progress(cfg["loop"]["dt"], enabled=not args.quiet)
     if not args.quiet:
-        sys.stderr.write(f"marths {__version__}: {cfg['record']['name']} at {100 * cfg['record']['scale']:g} % "
-                         f"of PGA, compensation {cfg['compensation']['mode']}, virtual LBCB\n")
+        sys.stderr.write(_banner(cfg))
     result = run(cfg, progress=progress)
     if args.json:
         sys.stdout.write(json.dumps(result.summary) + "\n")
@@ -141,43 +174,46 @@ def cmd_compare(args) -> int:
         o.setdefault("compensation", {})["mode"] = mode
         cfg = load_config(args.config, o)
         if not args.quiet:
-            sys.stderr.write(f"marths {__version__}: {cfg['record']['name']} at {100 * cfg['record']['scale']:g} % "
-                             f"of PGA, compensation {mode}\n")
+            sys.stderr.write(_banner(cfg, mode))
         results[mode] = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
     first = results["none"]
+    active = [k for k in first.summary["metrics"] if k != "crosstalk_peak"]
+    dof = active[0] if active else first.blocks.setup.dofs.names[0]
+    dofs = first.blocks.setup.dofs
     fig = None
     if first.config["output"]["figures"] and all(r.summary["steps"] > 1 for r in results.values()):
-        stem = default_stem(first.config, first.summary["record"]).rsplit("_none", 1)[0]
+        stem = default_stem(first.config, first.summary["record"]).replace("_none", "", 1)
         fig = plot_ssp_comparison({STRATEGY[m]: r.data for m, r in results.items()},
                                   Path(first.config["output"]["dir"]) / f"{stem}_ssp_compare.png",
-                                  f"{first.summary['record']}, {100 * first.summary['scale']:g} % of PGA")
+                                  f"{first.summary['record']}, {_scale_text(first.summary['scale'])} of PGA", dof,
+                                  dofs)
     if args.json:
         out = {m: r.summary for m, r in results.items()}
         out["figure"] = str(fig) if fig else None
         sys.stdout.write(json.dumps(out) + "\n")
         return 2 if any(r.aborted for r in results.values()) else 0
     s = first.summary
-    ref = None
-    if s["record"] == "elcentro_1940_ns" and abs(s["scale"] - 0.10) < 1e-12:
-        ref = ("Table 7.3", THESIS_TABLE_7_3)
-    elif s["record"] == "elcentro_1940_ns" and abs(s["scale"] - 0.03) < 1e-12:
-        ref = ("Table 7.2", THESIS_TABLE_7_2)
+    ref = _thesis_reference(s, first.config, (THESIS_TABLE_7_3, THESIS_TABLE_7_2))
     print()
     pm = first.config["plant"]["model"]
-    print(f"Error indices for u_x reference tracking, {s['record']} at {100 * s['scale']:g} % of PGA "
-          f"({pm} virtual LBCB, {first.config['specimen']['model']} specimen)")
+    print(f"Error indices for {dof} reference tracking, {s['record']} at {_scale_text(s['scale'])} of PGA "
+          f"({s['setup']['kind']} setup, {pm} plant, {first.config['specimen']['model']} specimen)")
     head = f"  {'Control strategy':<22} {'NPAE [%]':>9} {'NRMSE [%]':>10}  {'max cross-talk':>22}"
     if ref:
         head += f"   thesis {ref[0]} NPAE / NRMSE"
     print(head)
     for mode, r in results.items():
         m = r.summary["metrics"]
-        if "ux" not in m:
+        if dof not in m:
             print(f"  {STRATEGY[mode]:<22} aborted: {r.abort_reason}")
             continue
         ct = m["crosstalk_peak"]
-        line = (f"  {STRATEGY[mode]:<22} {m['ux']['npae_pct']:9.2f} {m['ux']['nrmse_pct']:10.2f}  "
-                f"{max(ct['uy_mm'], ct['uz_mm']):8.3f} mm {max(ct['rx_deg'], ct['ry_deg'], ct['rz_deg']):7.4f} deg")
+        by_unit: dict = {}
+        for k, v in ct.items():
+            u = k.rsplit("_", 1)[1]
+            by_unit[u] = max(by_unit.get(u, 0.0), v)
+        cross = " ".join(f"{v:8.4g} {u}" for u, v in by_unit.items()) or "-"
+        line = (f"  {STRATEGY[mode]:<22} {m[dof]['npae_pct']:9.2f} {m[dof]['nrmse_pct']:10.2f}  {cross:>22}")
         if ref:
             line += f"   {ref[1][mode][0]:.2f} / {ref[1][mode][1]:.2f}"
         if r.aborted:
@@ -286,14 +322,14 @@ def cmd_simulate(args) -> int:
 
     from .config import load_config
     from .procedures.simulate import simulate
-    from .procedures.structures import integrator_params, reference_model
-    from .records import load_record, prepare_record
+    from . import registry
+    from .procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model
+    from .records import prepare_components
     from .substructure.models import partition
-    from .substructure.schemes import INTEGRATORS, describe
 
     if args.integrator == "list":
-        for name, text in describe().items():
-            print(f"  {name:<17} {text}")
+        for e in registry.entries("integrator"):
+            print(f"  {e.name:<17} {e.doc}" + ("" if e.origin == "built-in" else f"  [{e.origin}]"))
         return 0
     o = _overrides(args)
     st = o.setdefault("structure", {})
@@ -306,21 +342,21 @@ def cmd_simulate(args) -> int:
     cfg = load_config(args.config, o)
     dt = cfg["loop"]["dt"]
     rec = cfg["record"]
-    ag = prepare_record(load_record(rec["name"]), dt, rec["scale"], rec["duration"])
+    ag, _ = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
     sc = cfg["structure"]
-    if sc["integrator"] not in INTEGRATORS:
-        raise MarthsError(f"structure.integrator = '{sc['integrator']}' is unknown (marths simulate --integrator list)")
     if sc["model"] == "opensees":
         from .substructure.opensees import OpenSeesShearBuilding
 
-        res = OpenSeesShearBuilding.from_config(cfg, dt, hybrid=False, ground_accel=ag).simulate()
+        res = OpenSeesShearBuilding.from_config(cfg, dt, hybrid=False).simulate()
         res["peak_interface_force"] = np.array([sc["k_exp"] * res["peak_displacement"][0]])
         name, dof = res["integrator"], sc["stories"]
     else:
         ref = reference_model(cfg)
-        part = partition(ref, sc["k_exp"], interface_dofs=[0], cartesian_map=[0])
+        idx = interface_dofs(cfg)
+        KE, CE, ME = experimental_matrices(cfg, len(idx))
+        part = partition(ref, KE, interface_dofs=idx, c_exp=CE, m_exp=ME)
         params = integrator_params(cfg)
-        params.setdefault("k_exp", sc["k_exp"])  # the ideal linear experimental part is exactly K^E
+        params.setdefault("k_exp", KE)  # the ideal linear experimental part is exactly K^E
         res = simulate(part, sc["integrator"], ag, dt, record=False, **params)
         name, dof = sc["integrator"], ref.n_dof
     out = {"integrator": name, "dof": int(dof), "peak_displacement": np.asarray(res["peak_displacement"]).tolist(),
@@ -329,7 +365,8 @@ def cmd_simulate(args) -> int:
     if args.json:
         sys.stdout.write(json.dumps(out) + "\n")
         return 0 if out["stable"] else 2
-    print(f"{sc['model']} ({dof} DOF), {rec['name']} at {100 * rec['scale']:g} % of PGA, {name}, dt = {1000 * dt:g} ms")
+    names = rec["name"] if isinstance(rec["name"], str) else " + ".join(rec["name"])
+    print(f"{sc['model']} ({dof} DOF), {names} at {_scale_text(rec['scale'])} of PGA, {name}, dt = {1000 * dt:g} ms")
     peaks = ", ".join(f"{v:.3f}" for v in out["peak_displacement"][:10])
     more = " ..." if dof > 10 else ""
     print(f"  peak displacement per DOF (mm): {peaks}{more}")
@@ -454,11 +491,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--record", help="built-in record (elcentro_1940_ns, northridge_1994_sylmar_ns, kobe_1995_kjma_ns; "
                    "aliases elc, nor, kob) or a PEER .AT2 / one-column file")
     r.add_argument("--scale", type=float, help="factor on the record's accelerations (0.1 = 10 %% of PGA)")
-    r.add_argument("--compensation", choices=("none", "ff", "ff+fb"), help="outer-loop compensation")
+    r.add_argument("--compensation", help="outer-loop compensation: none, ff, ff+fb (default), lti, or a plug-in")
     r.add_argument("--duration", type=float, help="seconds of the record to run")
     r.add_argument("--seed", type=int, help="seed of the plant's sensor noise")
     r.add_argument("--output", help="folder for the record and the figures (default marths_output)")
-    r.add_argument("--plant", choices=("identified", "physical"), help="virtual LBCB model (default identified)")
+    r.add_argument("--plant", help="plant: identified (default) or physical virtual LBCB, lti, or a plug-in "
+                   "('marths config' lists them)")
     r.add_argument("--specimen", choices=("linear", "steel-column"), help="specimen (steel-column: physical plant)")
     r.add_argument("--integrator", help="integration scheme of the numerical substructure (default rk4; "
                    "'marths simulate --integrator list')")
@@ -473,7 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
                           description="Run the three compensation modes of thesis Tables 7.2/7.3 on one scenario.")
     cmp_.add_argument("config", nargs="?", help="TOML test description")
     for flag, kw in (("--record", {}), ("--scale", {"type": float}), ("--duration", {"type": float}),
-                     ("--seed", {"type": int}), ("--output", {}), ("--plant", {"choices": ("identified", "physical")}),
+                     ("--seed", {"type": int}), ("--output", {}), ("--plant", {}),
                      ("--specimen", {"choices": ("linear", "steel-column")})):
         cmp_.add_argument(flag, **kw)
     cmp_.add_argument("--json", action="store_true", help="print one JSON object {mode: summary, ...}")
@@ -511,7 +549,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm = sub.add_parser("simulate", help="run the numerical model alone under a record (reference response)",
                         description="Integrate the reference structure under a ground motion with any integrator.")
     sm.add_argument("config", nargs="?", help="TOML test description")
-    sm.add_argument("--structure", choices=("sdof", "shear-building", "matrices", "opensees"))
+    sm.add_argument("--structure", help="sdof, shear-building, matrices, opensees (or a plug-in)")
     sm.add_argument("--stories", type=int, help="stories of the shear building")
     sm.add_argument("--integrator", help="scheme name, or 'list' to print them")
     sm.add_argument("--rho-inf", type=float, help="spectral radius at infinity (kr-alpha, hht, alpha-os)")

@@ -41,6 +41,7 @@ class Key:
     length: int | None = None     # list: required number of entries
     validate: Callable | None = None
     registry: str | None = None   # choices are the names registered for this kind
+    path: bool = False            # a file name: relative to the configuration file's folder when it exists there
 
     def allowed(self) -> tuple | None:
         if self.registry:
@@ -66,12 +67,21 @@ _SIG_U = 0.009
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "record": {
-        "name": Key("str", "elcentro_1940_ns", "built-in record name (elcentro_1940_ns, northridge_1994_sylmar_ns, "
-                    "kobe_1995_kjma_ns; aliases elc, nor, kob) or path of a PEER .AT2 / one-column file"),
-        "scale": Key("float", 0.1, "factor on every acceleration value of the record (0.1 = 10 % of PGA)",
-                     0.0, 5.0, lo_open=True),
+        "name": Key("any", "elcentro_1940_ns", "built-in record name (elcentro_1940_ns, northridge_1994_sylmar_ns, "
+                    "kobe_1995_kjma_ns; aliases elc, nor, kob) or path of a PEER .AT2 / one-column file; a list of up "
+                    "to three for the ground components x, y, z", validate=lambda v, k: _record_names(v, k),
+                    path=True),
+        "scale": Key("any", 0.1, "factor on every acceleration value of the record (0.1 = 10 % of PGA); a list gives "
+                     "one per component", 0.0, 5.0, lo_open=True, validate=lambda v, k: _record_scales(v, k)),
         "duration": Key("float", None, "seconds of the record to run (default: all of it)", 0.0, INF,
                         lo_open=True, optional=True),
+        "units": Key("str", "mm/s^2", "unit of the ground acceleration given to the substructure (the model's length "
+                     "unit per s^2)", choices=("mm/s^2", "cm/s^2", "m/s^2", "in/s^2", "g")),
+    },
+    "setup": {
+        "kind": Key("str", "platform", "kinematic setup between the DOFs and the actuators: the six-DOF platform of "
+                    "[platform], independent actuators, a two-actuator coupler (x, theta), a planar three-actuator "
+                    "setup (x, y, theta), or a plug-in; its options in [setup.<kind>]", registry="setup"),
     },
     "loop": {
         "dt": Key("float", 0.001, "loop step = integration step = controller sample time, s (thesis: 1/1000)",
@@ -82,11 +92,27 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "structure": {
         "model": Key("str", "sdof", "numerical substructure: the Chapter 7 SDOF, an n-story shear building, M/K(/C) "
-                     "matrices from a file, or the shear building in OpenSees (openseespy)",
-                     choices=("sdof", "shear-building", "matrices", "opensees")),
+                     "matrices (a file or the keys below), the shear building in OpenSees (openseespy), or a plug-in",
+                     registry="substructure"),
         "integrator": Key("str", "rk4", "integration scheme (marths simulate --integrator list)",
-                          choices=("cdm", "newmark", "newmark-explicit", "hht", "chang", "os", "alpha-os", "cr",
-                                   "kr-alpha", "rk4", "rosenbrock2", "rosenbrock3")),
+                          registry="integrator"),
+        "interface": Key("strlist", None, "setup DOFs driven by the model's interface DOFs, in their order (default: "
+                         "the setup's first DOFs, e.g. ux or x)", optional=True),
+        "interface_dofs": Key("any", None, "model DOFs (0-based) at the interface (default [0], the first floor)",
+                              optional=True, validate=lambda v, k: _indices(v, k)),
+        "mass_matrix": Key("matrix", None, "model = 'matrices': mass matrix (or one row of lumped masses), kN s^2/mm",
+                           optional=True),
+        "stiffness_matrix": Key("matrix", None, "model = 'matrices': stiffness matrix, kN/mm", optional=True),
+        "damping_matrix": Key("matrix", None, "model = 'matrices': damping matrix, kN s/mm (default Rayleigh zeta on "
+                              "modes 1-2)", optional=True),
+        "iota": Key("any", None, "ground influence: one entry per DOF, or one row per DOF with a column per ground "
+                    "component (default ones)", optional=True),
+        "k_exp_matrix": Key("matrix", None, "experimental stiffness at the interface DOFs (n_if x n_if; replaces "
+                            "k_exp)", optional=True),
+        "c_exp_matrix": Key("matrix", None, "experimental damping at the interface DOFs (taken off the reference)",
+                            optional=True),
+        "m_exp_matrix": Key("matrix", None, "experimental mass at the interface DOFs (taken off the reference; the "
+                            "ground forcing keeps the reference mass)", optional=True),
         "rho_inf": Key("float", None, "high-frequency spectral radius of kr-alpha (and hht/alpha-os)", 0.0, 1.0,
                        optional=True),
         "alpha": Key("float", None, "alpha of hht / alpha-os", -1.0 / 3.0, 0.0, optional=True),
@@ -104,7 +130,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "post_yield_ratio": Key("float", 0.05, "post-yield stiffness ratio of the bilinear / Bouc-Wen law", 0.0, 1.0,
                                 hi_open=True),
         "matrices": Key("str", None, "NPZ file (keys M, K, C) or folder of M.csv, K.csv (C.csv) for model = "
-                        "'matrices'", optional=True),
+                        "'matrices'", optional=True, path=True),
         "f_n_hz": Key("float", 2.0, "natural frequency of the reference structure, Hz (7.6)", 0.0, 50.0, lo_open=True),
         "zeta": Key("float", 0.05, "damping ratio of the reference structure (7.7)", 0.0, 1.0, hi_open=True),
         "k_exp": Key("float", 1.0, "initial stiffness of the experimental substructure k^E, kN/mm (7.13)",
@@ -132,17 +158,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "preset": Key("str", "small_lbcb", "platform geometry preset",
                       choices=("small_lbcb", "full_scale_lbcb", "hexapod")),
         "geometry": Key("str", None, "TOML file with a lab's own platform geometry (replaces the preset)",
-                        optional=True),
+                        optional=True, path=True),
         "calibration": Key("str", None, "calibration file written by 'marths calibrate' (command and sensor "
-                           "corrections, Section 4.4)", optional=True),
+                           "corrections, Section 4.4)", optional=True, path=True),
         "velocity_limit": Key("bool", False, "rate-limit stroke commands to the actuators' velocity capacity (4.12)"),
         "jacobian": Key("str", "incremental", "LFKT Jacobian: at the last measured pose or constant at home (4.9)",
                         choices=("incremental", "constant")),
     },
     "plant": {
         "model": Key("str", "identified", "virtual LBCB: the identified actuator transfer functions (5.115)-(5.120), "
-                     "or the physics-based plant (servo-valves, oil, rigid platform, hydraulic supply; docs/plant.md)",
-                     choices=("identified", "physical")),
+                     "the physics-based plant (servo-valves, oil, rigid platform, hydraulic supply; docs/plant.md), an "
+                     "LTI model of any rig ([plant.lti]) or a plug-in", registry="plant"),
         "substeps": Key("int", 10, "physical plant: internal RK4 sub-steps per loop step", 2, 100),
         "supply": Key("str", "dynamic", "physical plant: hydraulic supply with pump capacity and accumulator "
                       "(dynamic) or an ideal constant pressure", choices=("dynamic", "ideal")),
@@ -164,14 +190,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             "over 13.34 kN)", 0.0, 10.0),
     },
     "compensation": {
-        "mode": Key("str", "ff+fb", "outer-loop compensation (Tables 7.2/7.3)", choices=("none", "ff", "ff+fb")),
+        "mode": Key("str", "ff+fb", "outer-loop compensation (Tables 7.2/7.3), an LTI compensator ([compensation.lti]) "
+                    "or a plug-in", registry="compensator"),
         "controller": Key("str", None, "controller file written by 'marths design' (feedforward and LQG designed "
-                          "from identification data); replaces the design from the plant model", optional=True),
+                          "from identification data); replaces the design from the plant model", optional=True,
+                          path=True),
         "ff_band_hz": Key("band", [0.1, 20.0], "frequency band of the feedforward fit, Hz [low, high]", 0.0, 500.0,
                           lo_open=True),
         "ff_n_freq": Key("int", 200, "number of frequencies in the feedforward fit", 10, 100000),
-        "condense": Key("str", "auto", "DOF condensed out of the inverse model (5.121), (6.17): auto, none or a DOF",
-                        choices=("auto", "none", "ux", "uy", "uz", "rx", "ry", "rz")),
+        "condense": Key("str", "auto", "DOF condensed out of the inverse model (5.121), (6.17): auto, none or a DOF "
+                        "of the setup (e.g. uz)"),
         "condition_limit": Key("float", 1e3, "condition number of the plant FRF above which 'auto' condenses",
                                1.0, INF, lo_open=True),
         "kt_f_hz": Key("float", 10.0, "Kanai-Tajimi input filter frequency, Hz (6.50)", 0.0, 500.0, lo_open=True),
@@ -193,8 +221,56 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 
 
+def _daq_section() -> dict[str, Key]:
+    from .plant.daqmodel import DAQ_KEYS
+
+    keys = {"enabled": Key("bool", None, "put the DAQ model below between the loop and the plant (default: on when "
+                           "any other [daq] key is set)", optional=True)}
+    for name, key in DAQ_KEYS.items():
+        if name.endswith("_file"):
+            key = Key(**{**key.__dict__, "path": True})
+        keys[name] = key
+    return keys
+
+
+
+def daq_enabled(cfg: dict) -> bool:
+    """Whether the run wraps its plant in the DAQ model of [daq]."""
+    d = cfg["daq"]
+    if d["enabled"] is not None:
+        return bool(d["enabled"])
+    return any(v != SCHEMA["daq"][k].default for k, v in d.items() if k != "enabled")
+
+
+def _record_names(value, full):
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, list) or not 1 <= len(names) <= 3 or not all(isinstance(n, str) and n for n in names):
+        raise ConfigError(f"{full} = {value!r} must be a record name or path, or a list of 1 to 3 of them "
+                          "(components x, y, z)")
+    return value
+
+
+def _record_scales(value, full):
+    key = SCHEMA["record"]["scale"]
+    vals = value if isinstance(value, list) else [value]
+    if not vals or len(vals) > 3:
+        raise ConfigError(f"{full} = {value!r} must be a number or a list of 1 to 3 numbers")
+    out = [_number(v, full, key) for v in vals]
+    for v in out:
+        _in_range(v, full, key)
+    return out if isinstance(value, list) else out[0]
+
+
+def _indices(value, full):
+    if not isinstance(value, list) or not value or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                                                           for v in value):
+        raise ConfigError(f"{full} = {value!r} must be a list of model DOF indices (integers >= 0)")
+    return value
+
+
 def defaults() -> dict[str, dict[str, Any]]:
     """A fresh configuration holding every default."""
+    _ensure_sections()
     return {sec: {k: copy.deepcopy(key.default) for k, key in keys.items()} for sec, keys in SCHEMA.items()}
 
 
@@ -278,6 +354,22 @@ def check_value(key: Key, value: Any, full: str) -> Any:
         raise ConfigError(f"{full}: key kind '{kind}' is unknown")
     if key.validate is not None:
         value = key.validate(value, full)
+    if key.path and _BASE_DIR is not None:
+        value = _resolve(value)
+    return value
+
+
+_BASE_DIR: Path | None = None
+
+
+def _resolve(value):
+    """A relative file name that exists beside the configuration file is taken from there."""
+    if isinstance(value, list):
+        return [_resolve(v) for v in value]
+    if isinstance(value, str) and value and not Path(value).is_absolute():
+        cand = _BASE_DIR / value
+        if cand.exists():
+            return str(cand)
     return value
 
 
@@ -328,6 +420,7 @@ def options(cfg: dict, section: str, name: str) -> dict:
 
 def merge(cfg: dict, updates: dict, where: str = "") -> dict:
     """Validate ``updates`` (sections of keys) and write them into ``cfg``."""
+    _ensure_sections()
     if not isinstance(updates, dict):
         raise ConfigError(f"{where}configuration must be a table of sections")
     for sec, keys in updates.items():
@@ -355,6 +448,7 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
 def load_config(source: str | Path | dict | None = None, overrides: dict | None = None) -> dict:
     """Defaults, then the TOML file or dict ``source``, then ``overrides`` (sections of keys, e.g. from the CLI)."""
     cfg = defaults()
+    global _BASE_DIR
     if isinstance(source, (str, Path)):
         path = Path(source)
         where = f"config '{path}': "
@@ -362,9 +456,17 @@ def load_config(source: str | Path | dict | None = None, overrides: dict | None 
             data = tomllib.loads(path.read_text())
         except FileNotFoundError:
             raise ConfigError(f"config file '{path}' not found") from None
+        except IsADirectoryError:
+            raise ConfigError(f"config file '{path}' is a folder") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"config file '{path}' is not a UTF-8 text file") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{where}not valid TOML ({exc})") from None
-        merge(cfg, data, where)
+        _BASE_DIR = path.parent
+        try:
+            merge(cfg, data, where)
+        finally:
+            _BASE_DIR = None
     elif isinstance(source, dict):
         merge(cfg, copy.deepcopy(source))
     elif source is not None:
@@ -378,6 +480,7 @@ def load_config(source: str | Path | dict | None = None, overrides: dict | None 
 
 def describe() -> str:
     """Every key with its default, range and meaning, as TOML comments (``marths config``)."""
+    _ensure_sections()
     lines = ["# marths run configuration: every key, its default and allowed range", ""]
     for sec, keys in SCHEMA.items():
         lines.append(f"[{sec}]")
@@ -395,3 +498,9 @@ def describe() -> str:
             lines.append(f"{val:<40} # {key.doc}" + (f"; allowed {rng}" if rng else ""))
         lines.append("")
     return "\n".join(lines)
+
+
+def _ensure_sections() -> None:
+    """Sections whose keys live with their blocks (imported on first use: the blocks import this module)."""
+    if "daq" not in SCHEMA:
+        SCHEMA["daq"] = _daq_section()

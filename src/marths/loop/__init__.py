@@ -1,5 +1,5 @@
 """The hybrid loop that wires the blocks, with pacing and interlocks."""
 
-from .hybrid import CHANNELS, HybridLoop, LoopResult
+from .hybrid import DESCRIPTIONS, Channel, HybridLoop, LoopResult, channel_layout
 
-__all__ = ["CHANNELS", "HybridLoop", "LoopResult"]
+__all__ = ["HybridLoop", "LoopResult", "Channel", "channel_layout", "DESCRIPTIONS"]

@@ -1,14 +1,17 @@
-"""The hybrid loop: one trip around substructure -> compensator -> IKT -> plant -> LFKT/force map per step.
+"""The hybrid loop: substructure -> compensator -> setup (inverse) -> plant -> setup (measure), once per step.
 
 Order of one step k (dt apart), as on the real-time target:
 
-1. read the DAQ sample k (plant arrays) and transform it: measured pose y_k (LFKT) and Cartesian force f_k (J^T tau);
-2. the compensator turns the target r_k of the substructure and y_k into the Cartesian command u_k;
-3. the IKT turns u_k into actuator stroke commands q_k, checked against the stroke limits (interlock);
-4. the plant applies q_k and returns sample k+1; the substructure advances to k+1 with ug''_k and f_k.
+1. read the DAQ sample k (plant arrays) and transform it: measured DOFs y_k and restoring forces f_k (setup.measure);
+2. the compensator turns the target r_k of the substructure and y_k into the command u_k (setup's DOFs);
+3. the setup's inverse turns u_k into actuator commands q_k, checked against the stroke limits (interlock);
+4. the plant applies q_k and returns sample k+1; the substructure advances to k+1 with the ground accelerations at
+   t_k and t_k+1 and f_k.
 
-Every signal is written into preallocated arrays; a run that stops early (interlock, NaN from a sensor, Ctrl-C, an
-exception) keeps every sample up to the step that stopped it.
+The blocks declare their dimensions (:mod:`marths.blocks`); the loop checks that they fit together and sizes every
+recorded channel from those declarations: every channel is a 2-D array (samples x columns) with a name and a unit per
+column; ``time`` is the axis. A run that stops early (interlock, NaN from a sensor, Ctrl-C, an exception) keeps
+every sample up to the step that stopped it.
 """
 
 from __future__ import annotations
@@ -18,28 +21,61 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InterlockError
+from ..blocks import Signals, check_assembly, plant_monitors
+from ..errors import ConfigError, InterlockError
 
-CHANNELS = {
-    # name: (width, unit, description)
-    "time": (1, "s", "time of the sample"),
-    "ground_accel": (1, "mm/s^2", "ground acceleration fed to the substructure at this step"),
-    "target": (6, "mm, rad", "Cartesian target r from the substructure (ux, uy, uz, rx, ry, rz)"),
-    "command": (6, "mm, rad", "Cartesian command u from the compensator"),
-    "measured": (6, "mm, rad", "Cartesian pose y measured by the external sensors (LFKT)"),
-    "actuator_command": (6, "mm", "actuator stroke commands (IKT of the command)"),
-    "actuator_stroke": (6, "mm", "actuator strokes measured by the LVDTs"),
-    "sensor_stroke": (6, "mm", "external sensor strokes"),
-    "load_cell": (6, "kN", "load-cell forces"),
-    "restoring_force": (6, "kN, kN mm", "Cartesian restoring forces f = J^T tau at the motion center"),
-    "substructure_state": (2, "mm, mm/s", "numerical substructure state (displacements, then velocities)"),
-    "plant_pose": (6, "mm, rad", "true platform pose (virtual plant only)"),
-    "specimen_force": (6, "kN, kN mm", "true Cartesian force of the specimen (virtual plant only)"),
-    "supply_pressure": (1, "MPa", "hydraulic supply pressure (physical plant only)"),
-    "actuator_flow": (6, "lpm", "flow drawn by each servo-valve (physical plant only)"),
+
+@dataclass(frozen=True)
+class Channel:
+    """A recorded channel: its column names and units and what it is."""
+
+    signals: Signals
+    description: str
+
+    @property
+    def columns(self) -> tuple:
+        return self.signals.names
+
+    @property
+    def units(self) -> tuple:
+        return self.signals.units
+
+
+#: the channels every run records (their columns come from the blocks' declarations)
+DESCRIPTIONS = {
+    "ground_accel": "ground acceleration fed to the substructure at this step, per component",
+    "target": "target r from the substructure, in the setup's DOFs",
+    "command": "command u from the compensator, in the setup's DOFs",
+    "measured": "measured DOFs y (the setup's forward transformation of the sensor readings)",
+    "actuator_command": "actuator commands q (the setup's inverse of the command)",
+    "actuator_stroke": "actuator strokes measured by the actuators' transducers (LVDTs)",
+    "sensor_stroke": "displacement channels the setup measures from",
+    "load_cell": "load-cell forces",
+    "restoring_force": "restoring forces f = J^T tau at the setup's DOFs",
+    "substructure_state": "numerical substructure state",
 }
-OPTIONAL = {"plant_pose": "pose", "specimen_force": "force", "supply_pressure": "supply_pressure",
-            "actuator_flow": "flows"}  # channel -> plant attribute; recorded when the plant has it
+
+
+def channel_layout(substructure, setup, plant) -> dict[str, Channel]:
+    """The channels a loop with these blocks records, with their columns and units (time excluded)."""
+    out = {
+        "ground_accel": substructure.ground,
+        "target": setup.dofs,
+        "command": setup.dofs,
+        "measured": setup.dofs,
+        "actuator_command": setup.actuators,
+        "actuator_stroke": plant.actuators,
+        "sensor_stroke": plant.sensor_channels,
+        "load_cell": plant.load_cell_channels,
+        "restoring_force": setup.forces,
+        "substructure_state": substructure.states,
+    }
+    layout = {name: Channel(sig, DESCRIPTIONS[name]) for name, sig in out.items()}
+    for name, mon in plant_monitors(plant).items():
+        if name in layout or name == "time":
+            raise ConfigError(f"the plant's monitor '{name}' has the name of a loop channel")
+        layout[name] = Channel(mon.signals, mon.description)
+    return layout
 
 
 @dataclass
@@ -53,16 +89,31 @@ class LoopResult:
     abort_reason: str = ""
     deadline_misses: int = 0
     wall_s: float = 0.0
+    channels: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
     def timing(self, dt: float) -> dict:
         """Median and p99 of the loop's step time (us) and the real-time factor (simulated time / wall time)."""
         if self.steps == 0:
-            return {"step_us_median": float("nan"), "step_us_p99": float("nan"), "realtime_factor": float("nan")}
+            return {"step_us_median": float("nan"), "step_us_p99": float("nan"), "realtime_factor": float("nan"),
+                    "deadline_misses": int(self.deadline_misses)}
         us = self.step_ns[: self.steps] / 1000.0
         return {"step_us_median": float(np.median(us)), "step_us_p99": float(np.percentile(us, 99)),
                 "realtime_factor": float(self.steps * dt / self.wall_s) if self.wall_s > 0 else float("inf"),
                 "deadline_misses": int(self.deadline_misses)}
+
+
+def ground_matrix(ground_accel, n_components: int) -> np.ndarray:
+    """The ground motion as (samples, components), checked against what the substructure takes."""
+    ag = np.asarray(ground_accel, dtype=float)
+    if ag.ndim == 1:
+        ag = ag[:, None]
+    if ag.ndim != 2 or ag.shape[1] != n_components:
+        raise ConfigError(f"the ground motion has {ag.shape[1] if ag.ndim == 2 else '?'} components, the "
+                          f"substructure takes {n_components}")
+    if not np.isfinite(ag).all():
+        raise InterlockError("ground acceleration has non-finite samples")
+    return np.ascontiguousarray(ag)
 
 
 class HybridLoop:
@@ -70,83 +121,79 @@ class HybridLoop:
 
     Parameters
     ----------
-    substructure : object with ``reset()``, ``step(ag, f)``, ``target`` (6,) and ``state``
-    compensator : object with ``reset()`` and ``step(r, y, u)``
-    transforms : :class:`marths.platform.transforms.CartesianTransforms`
-    plant : a :class:`marths.plant.base.Plant`
-    ground_accel : (n,) ground acceleration at the loop step, mm/s^2
+    substructure : a :class:`marths.blocks.Substructure`
+    compensator : a :class:`marths.blocks.Compensator`
+    setup : a :class:`marths.blocks.Setup` (e.g. the platform's CartesianTransforms, an actuator-space setup)
+    plant : a :class:`marths.blocks.Plant`
+    ground_accel : (n,) or (n, components) ground acceleration at the loop step, in the substructure's units
     dt : loop step, s
-    stroke_limits : (n_act, 2) allowed actuator stroke commands (mm), default the platform's stroke ranges; a
-        command outside stops the run
+    stroke_limits : (n_act, 2) allowed actuator commands, default the setup's; a command outside stops the run
     pace : wait for the wall clock between steps (hard real time on a host that can keep it)
     progress : callable(k, n) called every ``progress_every`` steps
     """
 
-    def __init__(self, substructure, compensator, transforms, plant, ground_accel, dt, stroke_limits=None,
+    def __init__(self, substructure, compensator, setup, plant, ground_accel, dt, stroke_limits=None,
                  pace=False, progress=None, progress_every=1000):
-        self.sub, self.comp, self.tr, self.plant = substructure, compensator, transforms, plant
-        self.ag = np.ascontiguousarray(ground_accel, dtype=float)
-        if not np.isfinite(self.ag).all():
-            raise InterlockError("ground acceleration has non-finite samples")
+        check_assembly(substructure, compensator, setup, plant)
+        self.sub, self.comp, self.setup, self.plant = substructure, compensator, setup, plant
+        self.ag = ground_matrix(ground_accel, len(substructure.ground))
         self.dt = float(dt)
         self.stroke_limits = None if stroke_limits is None else np.asarray(stroke_limits, float)
         self.pace = bool(pace)
         self.progress = progress
         self.progress_every = int(progress_every)
+        self.layout = channel_layout(substructure, setup, plant)
+
+    @property
+    def tr(self):  # the name of the setup before setups were general
+        return self.setup
 
     def _warm_up(self):
         """Call every block once (numba compiles or loads its kernels here, not inside the timed loop)."""
-        self.sub.reset()
-        self.comp.reset()
-        self.plant.reset()
-        self.tr.reset()
-        u = np.zeros(6)
-        q = np.zeros(len(self.plant.lvdt))
-        self.tr.measure(self.plant.sensors, self.plant.load_cells)
-        self.comp.step(self.sub.target, self.tr.y, u)
-        self.tr.inverse(u, q)
-        self.plant.step(np.zeros_like(q))
-        self.sub.step(0.0, self.tr.f)
+        sub, comp, setup, plant = self.sub, self.comp, self.setup, self.plant
+        sub.reset()
+        comp.reset()
+        plant.reset()
+        setup.reset()
+        u = np.zeros(len(setup.dofs))
+        q = np.zeros(len(setup.actuators))
+        setup.measure(plant.sensors, plant.load_cells)
+        comp.step(sub.target, setup.y, u)
+        setup.inverse(u, q)
+        plant.step(np.zeros_like(q))
+        sub.step(self.ag[0], self.ag[0], setup.f)
 
     def _allocate(self, n):
-        widths = {name: w for name, (w, _, _) in CHANNELS.items()}
-        widths["substructure_state"] = int(getattr(self.sub, "n_state", len(self.sub.state)))
-        widths["actuator_command"] = widths["actuator_stroke"] = widths["load_cell"] = len(self.plant.lvdt)
-        widths["sensor_stroke"] = len(self.plant.sensors)
-        if hasattr(self.plant, "flows"):
-            widths["actuator_flow"] = len(self.plant.flows)
-        return {name: np.zeros((n,) if w == 1 else (n, w)) for name, w in widths.items()}
+        rec = {"time": np.zeros(n)}
+        for name, ch in self.layout.items():
+            rec[name] = np.zeros((n, len(ch.signals)))
+        return rec
 
     def run(self) -> LoopResult:
         n = len(self.ag)
         rec = self._allocate(n)
         step_ns = np.zeros(n, dtype=np.int64)
-        sub, comp, tr, plant = self.sub, self.comp, self.tr, self.plant
+        sub, comp, setup, plant = self.sub, self.comp, self.setup, self.plant
         self._warm_up()
         sub.reset()
         comp.reset()
         plant.reset()
-        tr.reset()
-        u = np.zeros(6)
-        q = np.zeros(len(plant.lvdt))
+        setup.reset()
+        u = np.zeros(len(setup.dofs))
+        q = np.zeros(len(setup.actuators))
         if self.stroke_limits is not None:
-            tr.stroke_limits[:] = self.stroke_limits
-        lim = tr.stroke_limits
-        names = tr.platform.actuators.names
-        optional = []
-        for ch, attr in OPTIONAL.items():
-            src = getattr(plant, attr, None)
-            if isinstance(src, np.ndarray):
-                if rec[ch].ndim == 1 and src.size == 1:
-                    optional.append((rec[ch], src.reshape(())))  # a 0-d view of the plant's 1-element array
-                elif rec[ch].shape[1:] == src.shape:
-                    optional.append((rec[ch], src))
+            setup.stroke_limits[:] = self.stroke_limits
+        lim = setup.stroke_limits
+        names = setup.actuators.names
+        units = setup.actuators.units
+        monitors = [(rec[name], mon.array) for name, mon in plant_monitors(plant).items()]
         r_t, r_ag, r_r, r_u, r_y = rec["time"], rec["ground_accel"], rec["target"], rec["command"], rec["measured"]
         r_q, r_l, r_s, r_lc, r_f = (rec["actuator_command"], rec["actuator_stroke"], rec["sensor_stroke"],
                                     rec["load_cell"], rec["restoring_force"])
         r_x = rec["substructure_state"]
         ag, dt = self.ag, self.dt
-        y, f = tr.y, tr.f  # updated in place by tr.measure
+        ag_next = np.ascontiguousarray(np.vstack([ag[1:], ag[-1:]]))
+        y, f = setup.y, setup.f  # updated in place by setup.measure
         target = sub.target
         clock = time.perf_counter_ns
         aborted, reason, k, misses = False, "", 0, 0
@@ -157,13 +204,14 @@ class HybridLoop:
         try:
             for k in range(n):
                 t0 = clock()
-                if not tr.measure(plant.sensors, plant.load_cells):
+                if not setup.measure(plant.sensors, plant.load_cells):
                     raise InterlockError(f"non-finite reading from {_first_bad(plant)} at t = {k * dt:.3f} s")
                 comp.step(target, y, u)
-                bad = tr.inverse(u, q)
+                bad = setup.inverse(u, q)
                 if bad >= 0:
-                    raise InterlockError(f"actuator {names[bad]} stroke command {q[bad]:.3f} mm outside its limits "
-                                         f"[{lim[bad, 0]:.1f}, {lim[bad, 1]:.1f}] mm at t = {k * dt:.3f} s")
+                    raise InterlockError(f"actuator {names[bad]} stroke command {q[bad]:.3f} {units[bad]} outside its "
+                                         f"limits [{lim[bad, 0]:.1f}, {lim[bad, 1]:.1f}] {units[bad]} at "
+                                         f"t = {k * dt:.3f} s")
                 r_t[k] = k * dt
                 r_ag[k] = ag[k]
                 r_r[k] = target
@@ -175,10 +223,10 @@ class HybridLoop:
                 r_lc[k] = plant.load_cells
                 r_f[k] = f
                 r_x[k] = sub.state
-                for arr, src in optional:
+                for arr, src in monitors:
                     arr[k] = src
                 plant.step(q)
-                sub.step(ag[k], f)
+                sub.step(ag[k], ag_next[k], f)
                 t1 = clock()
                 step_ns[k] = t1 - t0
                 if self.pace:
@@ -199,15 +247,15 @@ class HybridLoop:
         wall = (clock() - t_start) / 1e9
         if self.progress is not None:
             self.progress(k, n)
-        kept = {id(arr) for arr, _ in optional}
-        data = {name: arr[:k] for name, arr in rec.items() if name not in OPTIONAL or id(arr) in kept}
-        return LoopResult(data, k, step_ns[:k], aborted, reason, misses, wall)
+        data = {name: arr[:k] for name, arr in rec.items()}
+        return LoopResult(data, k, step_ns[:k], aborted, reason, misses, wall, dict(self.layout))
 
 
 def _first_bad(plant) -> str:
-    for name in ("sensors", "load_cells", "lvdt"):
+    for name, sig in (("sensors", plant.sensor_channels), ("load_cells", plant.load_cell_channels),
+                      ("lvdt", plant.actuators)):
         arr = getattr(plant, name)
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
-            return f"{name} channel {int(bad[0]) + 1}"
+            return f"{name} channel {sig.names[int(bad[0])]}"
     return "the sensors (singular Jacobian or non-finite pose)"

@@ -634,6 +634,16 @@ class PhysicalLBCB(PlatformPlant):
             self._refill_noise()
         _advance(q_cmd, self._F, self._I)
 
+    def design_model(self):
+        """What a model-based design uses for this plant: the identified actuator transfer functions (5.115)-(5.120)
+        that its actuators were fitted to (docs/plant.md), discretized by ZOH at dt -- as the lab designs on the
+        identified models, not on the rig itself (python-control, actuator space)."""
+        from ..lti import block_diagonal_lti
+        from .actuators import load_actuator_models
+
+        return block_diagonal_lti([m.discrete(self.dt) for m in load_actuator_models()], self.dt,
+                                  self.actuators.names)
+
     # ---------------------------------------------------------------------------------------------------------------
     @property
     def supply_pressure_psi(self) -> float:

@@ -111,8 +111,12 @@ def ramp_hold_pass(transforms: CartesianTransforms, plant, U, dt: float, referen
     InterlockError
         When the loop stopped before the end of the trajectory.
     """
+    from ..setup.platform import PlatformSetup
+
     limits = transforms.platform.actuators.stroke_range
-    loop = HybridLoop(PrescribedMotion(U), NoCompensation(), transforms, plant, np.zeros(len(U)), dt, limits,
+    setup = transforms if hasattr(transforms, "dofs") else PlatformSetup.around(transforms)
+    loop = HybridLoop(PrescribedMotion(U, dofs=setup.dofs), NoCompensation(dofs=setup.dofs), setup, plant,
+                      np.zeros(len(U)), dt, limits,
                       progress=progress)
     res = loop.run()
     if res.aborted or res.steps != len(U):

@@ -14,9 +14,13 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..substructure.models import Partition, StructuralModel
-from ..substructure.schemes import make_integrator
+from ..substructure.integrators import make_integrator
 
 __all__ = ["simulate"]
+
+
+def model_ground(model) -> int:
+    return int(getattr(model if isinstance(model, StructuralModel) else model.numerical, "n_ground", 1))
 
 
 def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, record: bool = True,
@@ -27,7 +31,8 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
     ----------
     model : StructuralModel (f_if = 0) or Partition (numerical part + linear experimental part K^E)
     integrator : scheme name (see :data:`marths.substructure.schemes.INTEGRATORS`)
-    ag : (n,) ground acceleration at t_k = k dt, mm/s^2
+    ag : (n,) or (n, components) ground acceleration at t_k = k dt, mm/s^2 (the model's iota has one column per
+        component); schemes that use the load within or at the end of a step get it from the next sample
     dt : step, s
     bound : |u| above this (mm) counts as unstable and stops the run
     record : keep the displacement and velocity histories
@@ -46,11 +51,16 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
         params.setdefault("k_exp", part.k_exp)
     if not isinstance(model, StructuralModel):
         raise ConfigError(f"simulate: model must be a StructuralModel or a Partition, got {type(model).__name__}")
-    ag = np.ascontiguousarray(ag, dtype=float).ravel()
+    ag = np.ascontiguousarray(ag, dtype=float)
+    if ag.ndim == 2 and ag.shape[1] == 1:
+        ag = ag[:, 0]
+    if ag.ndim not in (1, 2) or (ag.ndim == 2 and ag.shape[1] != model_ground(model)):
+        raise ConfigError(f"simulate: the ground motion has shape {ag.shape}, the model takes "
+                          f"{model_ground(model)} component(s)")
     if not np.all(np.isfinite(ag)):
         raise ConfigError("simulate: the ground acceleration has non-finite samples")
     integ = make_integrator(integrator, model, dt, **params)
-    n, nd, idx = ag.size, model.n_dof, model.interface_dofs
+    n, nd, idx = ag.shape[0], model.n_dof, model.interface_dofs
     f = np.zeros(idx.size)
     peak_f = np.zeros(idx.size)
     U = np.zeros((n + 1, nd)) if record else None
@@ -65,7 +75,7 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
             np.dot(part.k_exp, integ.u[idx], out=f)
             np.maximum(peak_f, np.abs(f), out=peak_f)
         t0 = clock()
-        integ.step_ground(ag[k], f)
+        integ.step_ground(ag[k], f, ag[k + 1] if k + 1 < n else ag[k])
         step_ns[k] = clock() - t0
         u = integ.u
         if record:

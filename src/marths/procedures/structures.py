@@ -5,11 +5,14 @@
 * ``sdof``: the Chapter 7 SDOF, k0 = k_num + k_exp (7.12)-(7.13);
 * ``shear-building``: ``stories`` floors of mass ``story_mass``, stories of stiffness ``story_stiffness`` (story 1
   includes the specimen's k_exp), a linear, bilinear or Bouc-Wen law per story, Rayleigh damping ``zeta`` on modes 1-2;
-* ``matrices``: M, K (and C, else Rayleigh ``zeta``) from ``matrices`` (NPZ or a folder of CSV files);
-* ``opensees``: the shear building above, built and stepped in OpenSees (openseespy, optional).
+* ``matrices``: M, K (and C, else Rayleigh ``zeta``) from ``matrices`` (NPZ or a folder of CSV files) or given in the
+  file as ``mass_matrix``, ``stiffness_matrix`` (``damping_matrix``);
+* ``opensees``: the shear building above, built and stepped in OpenSees (openseespy).
 
-In a hybrid test the interface is the first floor, driving the Cartesian u_x; the numerical part is the reference
-minus k_exp at that DOF (the partition (7.12)-(7.13)), and the measured force takes the specimen's place.
+In a hybrid test the model's interface DOFs (``interface_dofs``, default the first) drive the setup DOFs named in
+``interface`` (default the setup's first DOFs); the numerical part is the reference minus the experimental part at
+those DOFs (``k_exp`` for one interface DOF, or the matrices ``k_exp_matrix``, ``c_exp_matrix``, ``m_exp_matrix``),
+with the ground forcing of the reference mass, and the measured force takes the specimen's place.
 """
 
 from __future__ import annotations
@@ -18,9 +21,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..substructure import SDOFParameters
-from ..substructure.hybrid import NumericalSubstructure
+from ..substructure.hybrid import NumericalSubstructure, ground_signals
 from ..substructure.laws import Bilinear, BoucWen
-from ..substructure.models import from_matrices, partition, sdof_chapter7, shear_building
+from ..substructure.models import StructuralModel, from_matrices, partition, sdof_chapter7, shear_building
 
 
 def sdof_parameters(cfg: dict) -> SDOFParameters:
@@ -36,6 +39,19 @@ def _law(st: dict):
     return cls(np.full(n, st["story_stiffness"]), np.full(n, st["yield_force_kN"]), st["post_yield_ratio"])
 
 
+def _inline_matrices(st: dict) -> StructuralModel:
+    from ..substructure.models import rayleigh_damping
+
+    M = np.asarray(st["mass_matrix"], float)
+    K = np.asarray(st["stiffness_matrix"], float)
+    if M.ndim == 2 and M.shape[0] == 1 and M.shape[1] > 1 and K.shape[0] == M.shape[1]:
+        M = np.diag(M[0])  # one row of lumped masses
+    C = (np.asarray(st["damping_matrix"], float) if st["damping_matrix"] is not None
+         else rayleigh_damping(M, K, st["zeta"]))
+    iota = None if st["iota"] is None else np.asarray(st["iota"], float)
+    return StructuralModel(M, K, C, iota=iota, name="matrices from the configuration")
+
+
 def reference_model(cfg: dict):
     """The whole reference structure of the configuration (what ``marths simulate`` integrates)."""
     st = cfg["structure"]
@@ -45,10 +61,13 @@ def reference_model(cfg: dict):
     if model in ("shear-building", "opensees"):
         return shear_building(st["stories"], st["story_mass"], st["story_stiffness"], st["zeta"], law=_law(st))
     if model == "matrices":
-        if not st["matrices"]:
-            raise ConfigError("structure.model = 'matrices' needs structure.matrices (an NPZ file or a CSV folder)")
-        return from_matrices(st["matrices"], zeta=st["zeta"])
-    raise ConfigError(f"structure.model = '{model}' is unknown")
+        if st["matrices"]:
+            return from_matrices(st["matrices"], zeta=st["zeta"])
+        if st["mass_matrix"] is not None and st["stiffness_matrix"] is not None:
+            return _inline_matrices(st)
+        raise ConfigError("structure.model = 'matrices' needs structure.matrices (an NPZ file or a CSV folder) or "
+                          "structure.mass_matrix and structure.stiffness_matrix")
+    raise ConfigError(f"structure.model = '{model}' has no reference model here")
 
 
 def integrator_params(cfg: dict) -> dict:
@@ -56,22 +75,55 @@ def integrator_params(cfg: dict) -> dict:
     st = cfg["structure"]
     p = {k: st[k] for k in ("rho_inf", "alpha", "iterations") if st[k] is not None}
     if st["force_predictor"]:
-        p["k_exp"] = st["k_exp"]
+        p["k_exp"] = experimental_matrices(cfg, len(interface_dofs(cfg)))[0]
     return p
 
 
-def hybrid_substructure(cfg: dict, dt: float):
-    """The numerical substructure of a hybrid test: the reference minus k_exp at the interface, with the integrator."""
+def interface_dofs(cfg: dict) -> list[int]:
+    st = cfg["structure"]
+    return [0] if st["interface_dofs"] is None else list(st["interface_dofs"])
+
+
+def experimental_matrices(cfg: dict, n_if: int):
+    """(K^E, C^E, M^E) at the interface DOFs: ``k_exp`` for one interface DOF, or the ``*_exp_matrix`` keys."""
+    st = cfg["structure"]
+
+    def mat(key, scalar):
+        if st[key] is not None:
+            A = np.asarray(st[key], float)
+            if A.shape != (n_if, n_if):
+                raise ConfigError(f"structure.{key} is {A.shape[0]}x{A.shape[1]}, the model has {n_if} interface "
+                                  f"DOFs")
+            return A
+        return scalar * np.eye(n_if)
+
+    return mat("k_exp_matrix", st["k_exp"]), mat("c_exp_matrix", 0.0), mat("m_exp_matrix", 0.0)
+
+
+def numerical_part(cfg: dict):
+    """The partition of the reference at the interface DOFs (the model the hybrid loop integrates)."""
     st = cfg["structure"]
     if st["model"] == "sdof":
-        model = sdof_chapter7(sdof_parameters(cfg), reference=False)
-    elif st["model"] == "opensees":
+        return sdof_chapter7(sdof_parameters(cfg), reference=False)
+    idx = interface_dofs(cfg)
+    KE, CE, ME = experimental_matrices(cfg, len(idx))
+    return partition(reference_model(cfg), KE, interface_dofs=idx, c_exp=CE, m_exp=ME).numerical
+
+
+def hybrid_substructure(cfg: dict, dt: float, setup, ground=None):
+    """The numerical substructure of a hybrid test, driving the setup's DOFs named in ``structure.interface``."""
+    st = cfg["structure"]
+    interface = st["interface"]
+    if ground is None:
+        ground = ground_signals(1, cfg["record"]["units"])
+    if st["model"] == "opensees":
         from ..substructure.opensees import OpenSeesShearBuilding
 
-        return OpenSeesShearBuilding.from_config(cfg, dt, hybrid=True)
-    else:
-        model = partition(reference_model(cfg), st["k_exp"], interface_dofs=[0], cartesian_map=[0]).numerical
+        return OpenSeesShearBuilding.from_config(cfg, dt, hybrid=True, dofs=setup.dofs, forces=setup.forces,
+                                                 interface=interface[0] if interface else 0)
+    model = numerical_part(cfg)
     try:
-        return NumericalSubstructure(model, st["integrator"], dt, **integrator_params(cfg))
+        return NumericalSubstructure(model, st["integrator"], dt, dofs=setup.dofs, forces=setup.forces,
+                                     interface=interface, ground=ground, **integrator_params(cfg))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"structure.integrator = '{st['integrator']}': {exc}") from None

@@ -46,17 +46,32 @@ class PlatformSetup:
             raise ConfigError(f"platform must be a marths.platform.Platform or a preset name, not "
                               f"{type(platform).__name__}")
         try:
-            self.transforms = CartesianTransforms(platform, jacobian, command_map, measurement_map, rate_limit, dt)
+            tr = CartesianTransforms(platform, jacobian, command_map, measurement_map, rate_limit, dt)
         except ValueError as exc:  # CartesianTransforms raises ValueError for a bad mode or map
             raise ConfigError(str(exc)) from None
+        self._adopt(tr)
+
+    @classmethod
+    def around(cls, transforms: CartesianTransforms) -> "PlatformSetup":
+        """The setup of an existing :class:`CartesianTransforms` (same object, same arrays)."""
+        obj = cls.__new__(cls)
+        obj._adopt(transforms)
+        return obj
+
+    def _adopt(self, tr: CartesianTransforms) -> None:
+        self.transforms = tr
+        platform = tr.platform
         self.platform = platform
+        # the run-time calls are the transforms' own bound methods (no extra call layer on the loop)
+        self.reset = tr.reset
+        self.inverse = tr.inverse
+        self.measure = tr.measure
         act, sen = platform.actuators, platform.sensors
         self.dofs = DOFS
         self.forces = FORCES
         self.actuators = Signals(act.names, "mm")
         self.sensor_channels = Signals(sen.names, "mm")
         self.load_cell_channels = Signals(act.names, "kN")
-        tr = self.transforms
         self.stroke_limits = tr.stroke_limits  # the same arrays as the transforms': updated in place
         self.y = tr.y
         self.f = tr.f

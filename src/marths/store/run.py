@@ -1,4 +1,11 @@
-"""Results on disk: one HDF5 file per run (channels as datasets, configuration and metrics as attributes)."""
+"""Run records on disk: one HDF5 file per run.
+
+Layout: every channel is a 2-D dataset (samples x columns) with the attributes ``columns`` and ``units`` (JSON lists,
+one entry per column, from the blocks' declarations), ``unit`` (the units joined, for a quick look) and
+``description``; ``time`` (s) is the 1-D axis, attached to axis 0 of every channel as an HDF5 dimension scale. The root
+holds ``kind = "run"``, the complete configuration, the metrics and the run's info (timing, abort state, designs, the
+blocks and their dimensions) as JSON attributes.
+"""
 
 from __future__ import annotations
 
@@ -9,36 +16,69 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from ..loop.hybrid import CHANNELS
-from .common import KIND_RUN, open_h5
-from .common import jsonable as _jsonable
+from .common import KIND_RUN, jsonable, open_h5
 
 
-def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metrics: dict, info: dict) -> Path:
-    """Write a run: every channel of ``data`` as a dataset (with unit and description attributes), the complete
-    configuration, the metrics and ``info`` (timing, abort state, designs) as JSON attributes of the root."""
+
+def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metrics: dict, info: dict,
+              channels: dict | None = None) -> Path:
+    """Write a run: every channel of ``data`` as a dataset with its column names, units and description (from
+    ``channels``: name -> :class:`marths.loop.hybrid.Channel`), the configuration, the metrics and ``info``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    channels = channels or {}
     with h5py.File(path, "w") as h5:
         h5.attrs["marths_version"] = __version__
-        h5.attrs["config"] = json.dumps(config)
-        h5.attrs["metrics"] = json.dumps(metrics)
-        h5.attrs["info"] = json.dumps(info, default=_jsonable)
+        h5.attrs["kind"] = KIND_RUN
+        h5.attrs["config"] = json.dumps(config, default=jsonable)
+        h5.attrs["metrics"] = json.dumps(metrics, default=jsonable)
+        h5.attrs["info"] = json.dumps(info, default=jsonable)
+        t = None
+        if "time" in data:
+            t = h5.create_dataset("time", data=np.asarray(data["time"], float), compression="gzip",
+                                  compression_opts=4, shuffle=True)
+            t.attrs["unit"] = "s"
+            t.attrs["units"] = json.dumps(["s"])
+            t.attrs["columns"] = json.dumps(["time"])
+            t.attrs["description"] = "time of the sample (the axis of every channel)"
+            t.make_scale("time")
         for name, arr in data.items():
-            ds = h5.create_dataset(name, data=np.asarray(arr), compression="gzip", compression_opts=4, shuffle=True)
-            if name in CHANNELS:
-                _, unit, desc = CHANNELS[name]
-                ds.attrs["unit"] = unit
-                ds.attrs["description"] = desc
+            if name == "time":
+                continue
+            arr = np.asarray(arr)
+            if arr.ndim == 1:
+                arr = arr[:, None]
+            ds = h5.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+            ch = channels.get(name)
+            if ch is not None:
+                ds.attrs["columns"] = json.dumps(list(ch.columns))
+                ds.attrs["units"] = json.dumps(list(ch.units))
+                ds.attrs["unit"] = ", ".join(dict.fromkeys(ch.units))
+                ds.attrs["description"] = ch.description
+            if t is not None and arr.shape[0] == t.shape[0]:
+                ds.dims[0].attach_scale(t)
     return path
 
 
+def read_channels(h5) -> dict:
+    """{name: {"columns": [...], "units": [...], "description": str}} of an open run file."""
+    out = {}
+    for name, ds in h5.items():
+        if not isinstance(ds, h5py.Dataset):
+            continue
+        a = ds.attrs
+        out[name] = {"columns": json.loads(a["columns"]) if "columns" in a else None,
+                     "units": json.loads(a["units"]) if "units" in a else None,
+                     "description": str(a.get("description", ""))}
+    return out
+
+
 def read_run(path: str | Path) -> dict:
-    """Read a run written by :func:`write_run`: {"data": {...}, "config", "metrics", "info", "marths_version"}."""
+    """Read a run written by :func:`write_run`: {"data": {...}, "channels": {name: {"columns", "units",
+    "description"}}, "config", "metrics", "info", "marths_version"}."""
     with open_h5(path, KIND_RUN) as h5:
-        out = {"data": {k: h5[k][()] for k in h5.keys()},
+        out = {"data": {k: h5[k][()] for k in h5.keys()}, "channels": read_channels(h5),
                "marths_version": str(h5.attrs["marths_version"])}
         for key in ("config", "metrics", "info"):
             out[key] = json.loads(h5.attrs[key])
     return out
-

@@ -1,40 +1,89 @@
 """The numerical substructure as the hybrid loop sees it (thesis Section 2.1, Figure 2.4; eqs. 2.6, 2.9, 2.10).
 
 :class:`NumericalSubstructure` wraps a :class:`~marths.substructure.models.StructuralModel` and one of the
-integrators of :mod:`~marths.substructure.schemes` behind the loop's interface (the same as
-:class:`~marths.substructure.sdof.SDOFSubstructure`)::
+integrators of :mod:`marths.substructure.integrators` behind the :class:`marths.blocks.Substructure` contract::
 
     sub.reset()
-    sub.step(ag, f_cart)   # ag: ground acceleration (mm/s^2); f_cart: measured Cartesian force (kN, kN mm), (6,)
-    sub.target             # (6,) Cartesian target, updated in place: T^T u_if            (compatibility, 2.6)
-    sub.state              # (2 n,) updated in place: u then v of the numerical model
+    sub.step(ag, ag_next, f)   # ground acceleration at t_k and t_k+1 (one per component), forces at the setup's DOFs
+    sub.target                 # (n_dof,) target in the setup's DOFs, updated in place: T^T u_if  (compatibility, 2.6)
+    sub.state                  # (2 n,) updated in place: u then v of the numerical model
 
-Inside ``step``: f_if = T f_cart (equilibrium, 2.9), p = -M iota ag, the integrator advances one step with
-p - L f_if (2.10), and the interface displacements it will command next are written into ``target``.
+The model's interface DOFs drive setup DOFs chosen by name (``interface``); a setup DOF that no interface DOF drives
+gets a target of zero (it is held). Inside ``step``: f_if = T f (equilibrium, 2.9), p = -M_g iota ag, the integrator
+advances one step with p - L f_if (2.10), and the interface displacements it will command next go into ``target``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..blocks import Signals
+from ..errors import ConfigError
+from .integrators import Integrator, make_integrator
 from .models import StructuralModel
-from .schemes import Integrator, make_integrator
 
-__all__ = ["NumericalSubstructure"]
+__all__ = ["NumericalSubstructure", "interface_matrix", "ground_signals", "state_signals"]
+
+
+def interface_matrix(dofs: Signals, n_if: int, interface=None, model_T=None) -> np.ndarray:
+    """T (n_if, n_dof): which setup DOF each interface DOF of the model drives.
+
+    ``interface`` lists one setup DOF name (or index) per interface DOF; default: the model's own map when it has
+    one of the setup's width, else the first n_if DOFs of the setup.
+    """
+    n = len(dofs)
+    if interface is None and model_T is not None and np.shape(model_T) == (n_if, n):
+        return np.asarray(model_T, float)
+    if interface is None:
+        if n_if > n:
+            raise ConfigError(f"the model has {n_if} interface DOFs, the setup only {n} ({', '.join(dofs.names)})")
+        interface = list(range(n_if))
+    if len(interface) != n_if:
+        raise ConfigError(f"structure.interface lists {len(interface)} setup DOFs for {n_if} interface DOFs of the "
+                          f"model")
+    T = np.zeros((n_if, n))
+    seen = set()
+    for i, d in enumerate(interface):
+        j = dofs.index(d) if isinstance(d, str) else int(d)
+        if not 0 <= j < n:
+            raise ConfigError(f"structure.interface entry {d!r} is not a DOF of the setup ({', '.join(dofs.names)})")
+        if j in seen:
+            raise ConfigError(f"structure.interface drives setup DOF '{dofs.names[j]}' twice")
+        seen.add(j)
+        T[i, j] = 1.0
+    return T
+
+
+def ground_signals(n: int, unit: str = "mm/s^2", names=None) -> Signals:
+    """Ground-acceleration components ("x", "y", "z" by default)."""
+    names = tuple(names) if names is not None else ("x", "y", "z")[:n] if n <= 3 else tuple(f"g{i + 1}" for i in
+                                                                                            range(n))
+    return Signals(tuple(f"ag_{c}" for c in names), unit)
+
+
+def state_signals(n: int, length_unit: str = "mm") -> Signals:
+    """u1..un (length) then v1..vn (length/s)."""
+    return Signals(tuple(f"u{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n)),
+                   (length_unit,) * n + (f"{length_unit}/s",) * n)
 
 
 class NumericalSubstructure:
-    """Numerical substructure for :class:`marths.loop.HybridLoop`: ``reset``, ``step(ag, f_cart)``, ``target``, ``state``.
+    """A structural model and an integrator behind the :class:`marths.blocks.Substructure` contract.
 
     Parameters
     ----------
-    model : the numerical substructure (its ``interface_dofs`` and ``cartesian_map`` define the interface)
-    integrator_name : a key of :data:`marths.substructure.schemes.INTEGRATORS` (e.g. ``"rk4"``, ``"kr-alpha"``)
+    model : the numerical substructure (its ``interface_dofs`` are the DOFs the setup imposes)
+    integrator_name : a registered integrator (``"rk4"``, ``"kr-alpha"``, a plug-in, ...)
     dt : step (s), the loop's sample time
+    dofs : the setup's DOFs (``setup.dofs``)
+    forces : the setup's forces (``setup.forces``); default ``f_<dof>`` without units
+    interface : setup DOF (name or index) driven by each interface DOF of the model (default: the first ones)
+    ground : names/units of the ground components (default ``ag_x`` ... in mm/s^2, one per column of the model's iota)
     **params : the scheme's parameters (``rho_inf``, ``alpha``, ``iterations``, ``k_exp``, ``storage``, ...)
     """
 
-    def __init__(self, model: StructuralModel, integrator_name: str, dt: float, **params):
+    def __init__(self, model: StructuralModel, integrator_name: str, dt: float, *, dofs: Signals,
+                 forces: Signals | None = None, interface=None, ground: Signals | None = None, **params):
         self.model = model
         self.dt = float(dt)
         self.integrator: Integrator = make_integrator(integrator_name, model, dt, **params)
@@ -42,15 +91,25 @@ class NumericalSubstructure:
         n = model.n_dof
         self.n_dof = n
         self.n_state = 2 * n
-        self.target = np.zeros(6)
+        self.dofs = dofs
+        self.forces = forces if forces is not None else Signals(tuple(f"f_{d}" for d in dofs.names), "")
+        n_g = int(getattr(model, "n_ground", 1))
+        self.ground = ground if ground is not None else ground_signals(n_g)
+        if len(self.ground) != n_g:
+            raise ConfigError(f"the model takes {n_g} ground components, {len(self.ground)} are given")
+        self._single = n_g == 1
+        lu = dofs.units[0] if dofs.units and dofs.units[0] not in ("rad", "") else "mm"
+        self.states = state_signals(n, lu)
+        self.target = np.zeros(len(dofs))
         self.state = np.zeros(2 * n)
         self.idx = model.interface_dofs.copy()
-        T = model.T
+        T = interface_matrix(dofs, self.idx.size, interface, getattr(model, "T", None))
         self.T = T
+        self.driven = tuple(d for j, d in enumerate(dofs.names) if np.any(T[:, j] != 0))
         # a pure selection (one 1 per row, distinct columns) is applied by indexing
         sel = T.shape[0] > 0 and np.all((T == 0) | (T == 1)) and np.all(T.sum(axis=1) == 1) and \
             np.all(T.sum(axis=0) <= 1)
-        self._cart = np.argmax(T, axis=1) if sel else None
+        self._sel = np.argmax(T, axis=1) if sel else None
         self._TT = np.ascontiguousarray(T.T)
         self._f_if = np.zeros(T.shape[0])
         self.reset()
@@ -68,22 +127,25 @@ class NumericalSubstructure:
         self.target[:] = 0.0
         self.state[:] = 0.0
 
-    def interface_force(self, f_cart: np.ndarray) -> np.ndarray:
-        """f_if = T f_cart (eq. 2.9 brought to the interface DOFs)."""
-        if self._cart is not None:
-            self._f_if[:] = f_cart[self._cart]
+    def interface_force(self, f: np.ndarray) -> np.ndarray:
+        """f_if = T f (eq. 2.9 brought to the interface DOFs)."""
+        if self._sel is not None:
+            self._f_if[:] = f[self._sel]
         elif self._f_if.size:
-            np.dot(self.T, f_cart, out=self._f_if)
+            np.dot(self.T, f, out=self._f_if)
         return self._f_if
 
-    def step(self, ag: float, f_cart: np.ndarray) -> None:
-        """Advance one step with ground acceleration ``ag`` (mm/s^2) and the measured Cartesian force ``f_cart``."""
+    def step(self, ag, ag_next, f: np.ndarray) -> None:
+        """Advance one step: ground accelerations at t_k and t_k+1 (one per component), forces f at the setup DOFs."""
         integ = self.integrator
-        integ.step_ground(ag, self.interface_force(f_cart))
+        if self._single:
+            integ.step_ground(ag[0], self.interface_force(f), ag_next[0])
+        else:
+            integ.step_ground(ag, self.interface_force(f), ag_next)
         u = integ.u
         n = self.n_dof
-        if self._cart is not None:
-            self.target[self._cart] = u[self.idx]
+        if self._sel is not None:
+            self.target[self._sel] = u[self.idx]
         elif self.idx.size:
             np.dot(self._TT, u[self.idx], out=self.target)
         self.state[:n] = u

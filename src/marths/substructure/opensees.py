@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..blocks import Signals
 from ..errors import ConfigError
 from .models import natural_frequencies, rayleigh_damping, shear_building
 
@@ -30,8 +31,9 @@ def _ops():
 
 
 class OpenSeesShearBuilding:
-    """An n-story shear building in OpenSees with the loop's interface (``reset``, ``step(ag, f_cart)``, ``target``,
-    ``state``) and :meth:`simulate` for the reference response.
+    """An n-story shear building in OpenSees behind the :class:`marths.blocks.Substructure` contract (``reset``,
+    ``step(ag, ag_next, f)``, ``target``, ``state`` and the declarations) and :meth:`simulate` for the reference
+    response. Floor 1 drives the setup DOF ``interface`` (index or name in ``dofs``, default the first).
 
     Parameters
     ----------
@@ -40,10 +42,12 @@ class OpenSeesShearBuilding:
     ground_accel : (n,) ground acceleration at the loop step, mm/s^2 (OpenSees needs the whole record in advance)
     dt : step, s
     k_exp : stiffness taken out of story 1 for a hybrid test (0 for the reference structure)
+    dofs, forces : the setup's DOFs and forces (default: one DOF "x" in mm, force "fx" in kN)
     """
 
     def __init__(self, stories, story_mass, story_stiffness, zeta, law="linear", yield_force=10.0,
-                 post_yield_ratio=0.05, ground_accel=None, dt=1e-3, k_exp=0.0):
+                 post_yield_ratio=0.05, ground_accel=None, dt=1e-3, k_exp=0.0, *, dofs=None, forces=None,
+                 interface=0):
         self.ops = _ops()
         self.n = int(stories)
         self.m, self.k, self.zeta = float(story_mass), float(story_stiffness), float(zeta)
@@ -53,21 +57,35 @@ class OpenSeesShearBuilding:
         self.ag = np.zeros(1) if ground_accel is None else np.asarray(ground_accel, float)
         self.n_dof = self.n
         self.n_state = 2 * self.n
-        self.target = np.zeros(6)
+        from .hybrid import ground_signals, state_signals
+
+        self.dofs = dofs if dofs is not None else Signals(("x",), "mm")
+        self.forces = forces if forces is not None else Signals(("fx",), "kN")
+        self.ground = ground_signals(1, "mm/s^2")
+        self.states = state_signals(self.n, "mm")
+        self.interface = self.dofs.index(interface) if isinstance(interface, str) else int(interface)
+        self.driven = (self.dofs.names[self.interface],)
+        self.target = np.zeros(len(self.dofs))
         self.state = np.zeros(2 * self.n)
         self.name = "opensees-newmark"
         self.reset()
 
     @classmethod
-    def from_config(cls, cfg: dict, dt: float, hybrid: bool = True, ground_accel=None):
-        from ..records import load_record, prepare_record
+    def from_config(cls, cfg: dict, dt: float, hybrid: bool = True, ground_accel=None, **kw):
+        from ..records import prepare_components
 
         st = cfg["structure"]
         if ground_accel is None:
             rec = cfg["record"]
-            ground_accel = prepare_record(load_record(rec["name"]), dt, rec["scale"], rec["duration"])
+            if rec["units"] != "mm/s^2":
+                raise ConfigError("structure.model = 'opensees' is built in mm, kN, s: record.units must be mm/s^2")
+            ag, _ = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
+            if ag.shape[1] != 1:
+                raise ConfigError("structure.model = 'opensees' takes one ground component (record.name: one record)")
+            ground_accel = ag[:, 0]
         return cls(st["stories"], st["story_mass"], st["story_stiffness"], st["zeta"], st["law"],
-                   st["yield_force_kN"], st["post_yield_ratio"], ground_accel, dt, st["k_exp"] if hybrid else 0.0)
+                   st["yield_force_kN"], st["post_yield_ratio"], ground_accel, dt, st["k_exp"] if hybrid else 0.0,
+                   **kw)
 
     def _build(self):
         ops = self.ops
@@ -121,10 +139,11 @@ class OpenSeesShearBuilding:
         self.state[:] = 0.0
         self._k = 0
 
-    def step(self, ag: float, f_cart: np.ndarray) -> None:
-        """One step of dt: the record's ground motion (``ag`` is the loop's sample of it) and the measured force."""
+    def step(self, ag, ag_next, f_meas: np.ndarray) -> None:
+        """One step of dt: the record's ground motion (OpenSees has the whole record; ``ag`` and ``ag_next`` are the
+        loop's samples of it) and the measured force at the setup DOFs (floor 1 takes its interface DOF's)."""
         ops = self.ops
-        f = float(f_cart[0])
+        f = float(f_meas[self.interface])
         if f != self._f_last:
             if self._f_last is not None:
                 ops.remove("loadPattern", 2)
@@ -138,7 +157,7 @@ class OpenSeesShearBuilding:
         for i in range(n):
             self.state[i] = ops.nodeDisp(i + 1, 1)
             self.state[n + i] = ops.nodeVel(i + 1, 1)
-        self.target[0] = self.state[0]
+        self.target[self.interface] = self.state[0]
 
     def simulate(self) -> dict:
         """The reference response under the whole record: peak displacement per floor, stable, step time."""
@@ -147,13 +166,13 @@ class OpenSeesShearBuilding:
         self.reset()
         steps = len(self.ag)
         U = np.zeros((steps + 1, self.n))
-        zero = np.zeros(6)
+        zero = np.zeros(len(self.dofs))
         ns = np.zeros(steps, dtype=np.int64)
         stable = True
         for k in range(steps):
             t0 = time.perf_counter_ns()
             try:
-                self.step(self.ag[k], zero)
+                self.step(self.ag[k:k + 1], self.ag[k:k + 1], zero)
             except FloatingPointError:
                 stable = False
                 break

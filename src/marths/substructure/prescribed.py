@@ -9,18 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..blocks import Signals
+
 
 class PrescribedMotion:
-    """Plays the Cartesian trajectory ``U`` sample by sample: the target at step k is ``U[k]``.
+    """Plays the trajectory ``U`` sample by sample: the target at step k is ``U[k]``.
 
-    Same interface as :class:`~marths.substructure.sdof.SDOFSubstructure`: :meth:`reset`, :meth:`step`, and the
-    preallocated arrays :attr:`target` (6,) and :attr:`state` (2,), both updated in place. After the last sample the
-    target stays at ``U[-1]``.
+    A :class:`marths.blocks.Substructure`: :meth:`reset`, :meth:`step`, and the preallocated arrays :attr:`target`
+    (n_dof,) and :attr:`state` (2,), both updated in place. After the last sample the target stays at ``U[-1]``.
 
     Parameters
     ----------
-    U : (n, 6) array
-        Target poses (ux, uy, uz, rx, ry, rz), mm and rad, one row per loop step.
+    U : (n, n_dof) array
+        Targets in the setup's DOFs, one row per loop step (default DOFs: the platform's ux..rz, mm and rad).
+    dofs : the setup's DOFs (default the platform's six)
 
     Attributes
     ----------
@@ -32,16 +34,24 @@ class PrescribedMotion:
 
     n_state = 2
 
-    def __init__(self, U):
+    def __init__(self, U, dofs: Signals | None = None):
+        from ..platform.signals import PLATFORM_DOFS
+        from .hybrid import ground_signals
+
+        self.dofs = PLATFORM_DOFS if dofs is None else dofs
+        nd = len(self.dofs)
+        self.forces = Signals(tuple(f"f_{d}" for d in self.dofs.names), "")
+        self.ground = ground_signals(1)
+        self.states = Signals(("sample", "unused"), "")
         U = np.ascontiguousarray(U, dtype=float)
-        if U.ndim != 2 or U.shape[1] != 6 or U.shape[0] < 1:
-            raise ValueError(f"a prescribed motion is an n x 6 array of poses (n >= 1), got shape {U.shape}")
+        if U.ndim != 2 or U.shape[1] != nd or U.shape[0] < 1:
+            raise ValueError(f"a prescribed motion is an n x {nd} array of targets (n >= 1), got shape {U.shape}")
         if not np.isfinite(U).all():
             bad = int(np.flatnonzero(~np.isfinite(U).all(axis=1))[0])
             raise ValueError(f"the prescribed motion has non-finite values at sample {bad}")
         self.U = U
         self.n = U.shape[0]
-        self.target = np.zeros(6)
+        self.target = np.zeros(nd)
         self.state = np.zeros(2)
         self._k = 0
         self.reset()
@@ -52,8 +62,9 @@ class PrescribedMotion:
         self.target[:] = self.U[0]
         self.state[:] = 0.0
 
-    def step(self, ag: float, f: np.ndarray) -> None:
-        """Advance one sample (``ag`` and ``f`` are ignored): target U[k + 1], held at U[-1] past the end."""
+    def step(self, ag, ag_next, f: np.ndarray) -> None:
+        """Advance one sample (the ground motion and ``f`` are ignored): target U[k + 1], held at U[-1] past the
+        end."""
         k = self._k + 1
         self._k = k
         self.target[:] = self.U[k if k < self.n else self.n - 1]
