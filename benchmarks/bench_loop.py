@@ -1,10 +1,15 @@
-"""Speed of the whole hybrid loop: 30 s of El Centro (10 %) with ff+fb on the virtual LBCB, at dt = 1 ms.
+"""Speed of the whole hybrid loop of a setup: El Centro (10 %) on the virtual lab, at the loop rate given.
 
-Prints the median and p99 microseconds per step of the whole loop (measure, compensate, IKT, interlock, record,
-plant, substructure) and the real-time factor, the median over ``--repeat`` runs; ``--json FILE`` writes them.
-Also prints the median cost of each block called alone, to show where the time goes.
+Prints the median and p99 microseconds per step of the whole loop (measure, compensate, inverse, interlock, record,
+plant, substructure) and the real-time factor, the median over ``--repeat`` runs; ``--json FILE`` writes them. Also
+prints the median cost of each block called alone, to show where the time goes.
 
-    python benchmarks/bench_loop.py [--repeat 5] [--duration 30] [--json out.json]
+    python benchmarks/bench_loop.py [--setup platform|actuators|coupler2] [--rate HZ] [--repeat 5] [--duration 30]
+                                    [--json out.json]
+
+``--setup platform`` (default) is the Chapter 7 test (six-actuator LBCB, ff+fb, 1 kHz); ``actuators`` is
+examples/uniaxial.toml (one actuator, LTI plant with its DAQ, PI + phase lead; the benchmark's 4096 Hz by default);
+``coupler2`` is examples/coupler2.toml. ``--rate`` overrides the loop rate.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import os
 import platform as _platform
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,11 +28,13 @@ from marths.config import load_config
 from marths.loop import HybridLoop
 from marths.procedures.hybrid_test import build
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+CONFIGS = {"platform": None, "actuators": EXAMPLES / "uniaxial.toml", "coupler2": EXAMPLES / "coupler2.toml"}
+
 
 def one_run(cfg):
     b = build(cfg)
-    loop = HybridLoop(b.substructure, b.compensator, b.transforms, b.plant, b.ground_accel, cfg["loop"]["dt"],
-                      b.platform.actuators.stroke_range)
+    loop = HybridLoop(b.substructure, b.compensator, b.setup, b.plant, b.ground_accel, cfg["loop"]["dt"])
     res = loop.run()
     assert not res.aborted, res.abort_reason
     return res.timing(cfg["loop"]["dt"]), b
@@ -34,16 +42,18 @@ def one_run(cfg):
 
 def block_costs(b, n=20000):
     """Median cost (us) of each block called alone, in batches of 1000 calls."""
-    y, u, q = np.zeros(6), np.zeros(6), np.zeros(6)
-    plant, tr, comp, sub = b.plant, b.transforms, b.compensator, b.substructure
+    nd, na = len(b.setup.dofs), len(b.setup.actuators)
+    y, u, q = np.zeros(nd), np.zeros(nd), np.zeros(na)
+    ag = np.array([10.0] * b.ground_accel.shape[1])
+    plant, setup, comp, sub = b.plant, b.setup, b.compensator, b.substructure
     plant.reset()
-    tr.reset()
+    setup.reset()
     calls = {
-        "transforms.measure (LFKT + J^T tau)": lambda: tr.measure(plant.sensors, plant.load_cells),
-        "compensator.step": lambda: comp.step(sub.target, y, u),
-        "transforms.inverse (IKT)": lambda: tr.inverse(u, q),
-        "plant.step (virtual LBCB)": lambda: plant.step(q),
-        "substructure.step (RK4)": lambda: sub.step(10.0, tr.f),
+        f"setup.measure ({b.setup.kind})": lambda: setup.measure(plant.sensors, plant.load_cells),
+        f"compensator.step ({type(comp).__name__})": lambda: comp.step(sub.target, y, u),
+        f"setup.inverse ({b.setup.kind})": lambda: setup.inverse(u, q),
+        f"plant.step ({type(plant).__name__})": lambda: plant.step(q),
+        f"substructure.step ({getattr(sub, 'name', type(sub).__name__)})": lambda: sub.step(ag, ag, setup.f),
     }
     out = {}
     for name, fn in calls.items():
@@ -59,12 +69,18 @@ def block_costs(b, n=20000):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--setup", choices=tuple(CONFIGS), default="platform")
+    ap.add_argument("--rate", type=float, help="loop rate, Hz (default: the configuration's)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args()
-    cfg = load_config(None, {"record": {"duration": args.duration}, "compensation": {"mode": "ff+fb"}})
-    one_run(load_config(None, {"record": {"duration": 0.5}}))  # warm up (numba compile / cache load)
+    over = {"record": {"duration": args.duration}}
+    if args.rate:
+        over["loop"] = {"dt": 1.0 / args.rate}
+    src = CONFIGS[args.setup]
+    cfg = load_config(src, over)
+    one_run(load_config(src, {**over, "record": {"duration": 0.5}}))  # warm up (numba compile / cache load)
     runs = []
     for i in range(args.repeat):
         t, b = one_run(cfg)
@@ -73,18 +89,21 @@ def main():
               f"real-time factor {t['realtime_factor']:.1f}")
     res = {k: statistics.median(r[k] for r in runs) for k in ("step_us_median", "step_us_p99", "realtime_factor")}
     blocks = block_costs(b)
-    print(f"whole loop, {args.duration:g} s of El Centro 10 %, ff+fb ({b.compensator.A.shape[0]}-state LQG), "
-          f"dt = 1 ms, median of {args.repeat} runs:")
+    dt = cfg["loop"]["dt"]
+    period_us = 1e6 * dt
+    print(f"whole loop, {args.setup} setup ({cfg['plant']['model']} plant, {cfg['compensation']['mode']} "
+          f"compensation), {args.duration:g} s of El Centro 10 %, {1 / dt:g} Hz, median of {args.repeat} runs:")
     print(f"  step median {res['step_us_median']:.1f} us   p99 {res['step_us_p99']:.1f} us   "
-          f"real-time factor {res['realtime_factor']:.1f}   (goal: median <= 50 us)")
+          f"real-time factor {res['realtime_factor']:.1f}   (period {period_us:.1f} us)")
     print("blocks alone (median us per call):")
     for k, v in blocks.items():
-        print(f"  {k:<40} {v:6.2f}")
+        print(f"  {k:<45} {v:6.2f}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"benchmark": "bench_loop", "duration_s": args.duration, "repeat": args.repeat, **res,
-                       "blocks_us": blocks, "runs": runs, "python": _platform.python_version(),
-                       "machine": _platform.machine(), "cpus": os.cpu_count()}, fh, indent=1)
+            json.dump({"benchmark": "bench_loop", "setup": args.setup, "rate_hz": 1 / dt,
+                       "duration_s": args.duration, "repeat": args.repeat, **res, "blocks_us": blocks, "runs": runs,
+                       "python": _platform.python_version(), "machine": _platform.machine(),
+                       "cpus": os.cpu_count()}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -478,26 +478,52 @@ def load_config(source: str | Path | dict | None = None, overrides: dict | None 
     return cfg
 
 
+def _value_text(name: str, default) -> str:
+    if default is None:
+        return f"# {name} = (derived)"
+    if isinstance(default, bool):
+        return f"{name} = {'true' if default else 'false'}"
+    if isinstance(default, str):
+        return f'{name} = "{default}"'
+    return f"{name} = {default!r}"
+
+
+def _key_lines(keys: dict) -> list[str]:
+    lines = []
+    for name, key in keys.items():
+        rng = key.range_text()
+        lines.append(f"{_value_text(name, key.default):<40} # {key.doc}" + (f"; allowed {rng}" if rng else ""))
+    return lines
+
+
 def describe() -> str:
-    """Every key with its default, range and meaning, as TOML comments (``marths config``)."""
+    """Every key with its default, range and meaning, as TOML comments, and every registered block with the keys of
+    its option table (``marths config``)."""
+    from . import registry
+
     _ensure_sections()
     lines = ["# marths run configuration: every key, its default and allowed range", ""]
     for sec, keys in SCHEMA.items():
         lines.append(f"[{sec}]")
-        for name, key in keys.items():
-            default = key.default
-            if default is None:
-                val = f"# {name} = (derived)"
-            elif isinstance(default, bool):
-                val = f"{name} = {'true' if default else 'false'}"
-            elif isinstance(default, str):
-                val = f'{name} = "{default}"'
-            else:
-                val = f"{name} = {default!r}"
-            rng = key.range_text()
-            lines.append(f"{val:<40} # {key.doc}" + (f"; allowed {rng}" if rng else ""))
+        lines += _key_lines(keys)
         lines.append("")
-    return "\n".join(lines)
+    for kind in ("setup", "plant", "compensator", "substructure"):
+        sec = registry.SELECTORS[kind][0]
+        for e in registry.entries(kind):
+            if e.keys:
+                lines.append(f"[{sec}.{e.name}]          # options of {kind} '{e.name}'")
+                lines += _key_lines(e.keys)
+                lines.append("")
+    lines.append("# registered blocks (built-in and plug-in): the name selects the block, [section.<name>] holds its "
+                 "options")
+    for kind in registry.KINDS:
+        sec, key = registry.SELECTORS[kind]
+        lines.append(f"#   {kind} ({sec}.{key}):")
+        for e in registry.entries(kind):
+            origin = "" if e.origin == "built-in" else f" [plug-in: {e.origin}]"
+            lines.append(f"#     {e.name:<17} {e.doc.splitlines()[0] if e.doc else ''}{origin}")
+    lines += [f"#   {m}" for m in registry.PLUGIN_ERRORS]
+    return "\n".join(lines) + "\n"
 
 
 def _ensure_sections() -> None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import __version__, registry
 from ..blocks import describe
-from ..config import load_config, options
+from ..config import daq_enabled, load_config, options
 from ..errors import ConfigError
 from ..loop import HybridLoop
 from ..metrics import tracking_indices
@@ -103,10 +103,11 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
     ctx.setup = setup if setup is not None else _make("setup", cfg, ctx)
     if plant is None:
         plant = _make("plant", cfg, ctx)
-        if cfg["daq"]["enabled"]:
+        if daq_enabled(cfg):
             from ..plant.daqmodel import daq_from_options
 
-            plant = daq_from_options(plant, cfg["daq"], cfg["loop"]["seed"])
+            daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
+            plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
     ctx.plant = plant
     ctx.substructure = substructure if substructure is not None else _make("substructure", cfg, ctx)
     info: dict = {}
