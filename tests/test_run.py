@@ -29,6 +29,16 @@ def elcentro10(tmp_path_factory):
             for m in ("none", "ff", "ff+fb")}
 
 
+def test_chapter7_is_unchanged_by_the_framework(elcentro10):
+    """The redesign into general setups, plants and compensators leaves the Chapter 7 test where it was: NPAE
+    none / ff / ff+fb = 23.20 / 0.58 / 0.58 % (El Centro 10 %, seed 0; measured before the redesign, README), within
+    0.05 points."""
+    npae = {m: r.summary["metrics"]["ux"]["npae_pct"] for m, r in elcentro10.items()}
+    assert npae["none"] == pytest.approx(23.20, abs=0.05)
+    assert npae["ff"] == pytest.approx(0.58, abs=0.05)
+    assert npae["ff+fb"] == pytest.approx(0.58, abs=0.05)
+
+
 def test_ordering_of_tables_7_2_7_3_el_centro_10pct(elcentro10):
     ux = {m: r.summary["metrics"]["ux"] for m, r in elcentro10.items()}
     assert ux["none"]["npae_pct"] > 15.0      # thesis 27.18 %

@@ -70,23 +70,16 @@ print(json.dumps({"peak": r["peak_displacement"].tolist(), "stable": r["stable"]
 def test_opensees_building_agrees_with_marths():
     """The same nonlinear (Bouc-Wen) 3-story building in OpenSees and in marths: peak floor displacements within
     2 % (El Centro at full scale, 10 s, Newmark average acceleration in both). OpenSees runs in a subprocess (it
-    prints on exit and keeps global state)."""
-    try:
-        import importlib.util
-
-        if importlib.util.find_spec("openseespy") is None:
-            raise ImportError
-    except ImportError:
-        pytest.skip("openseespy is not installed (optional)")
+    prints on exit and keeps global state). openseespy is a test dependency (pyproject [test]); on Debian it needs
+    libblas3 and liblapack3, which .ci/run installs."""
     from marths.procedures.simulate import simulate
     from marths.records import load_record, prepare_record
     from marths.substructure.laws import BoucWen
     from marths.substructure.models import shear_building
 
     p = subprocess.run([sys.executable, "-c", OPENSEES_SCRIPT], capture_output=True, text=True)
-    if p.returncode != 0 and "openseespy" in p.stderr:
-        pytest.skip(f"openseespy does not import here: {p.stderr.strip().splitlines()[-1]}")
-    assert p.returncode == 0, p.stderr
+    assert p.returncode == 0, ("OpenSees did not run (pip install openseespy; on Debian apt-get install libblas3 "
+                               f"liblapack3): {p.stderr.strip()[-400:]}")
     ops = json.loads(p.stdout.strip().splitlines()[-1])
     dt = 1e-3
     ag = prepare_record(load_record("elc"), dt, 1.0, 10.0)

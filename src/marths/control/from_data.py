@@ -58,14 +58,16 @@ class DesignResult:
 
 
 def finite_difference_response(coef: np.ndarray, f_hz, dt: float) -> np.ndarray:
-    """Response (nf, n, m) of the run-time feedforward: the polynomial k(s) with s, s^2, s^3 replaced by the
-    second-order backward differences (6.14)-(6.16) at z = exp(j w dt)."""
-    zi = np.exp(-2j * np.pi * np.asarray(f_hz, float) * dt)
-    D = np.stack([np.ones_like(zi),
-                  (3 - 4 * zi + zi**2) / (2 * dt),
-                  (2 - 5 * zi + 4 * zi**2 - zi**3) / dt**2,
-                  (5 - 18 * zi + 24 * zi**2 - 14 * zi**3 + 3 * zi**4) / (2 * dt**3)], axis=-1)
-    return np.einsum("ijp,fp->fij", coef, D)
+    """Response (nf, n, m) of the run-time feedforward from r: the block's own LTI description
+    (:meth:`~marths.control.compensators.Feedforward.lti`, the polynomial k(s) with s, s^2, s^3 replaced by the
+    second-order backward differences (6.14)-(6.16)) evaluated at z = exp(j w dt)."""
+    from .compensators import Feedforward
+
+    coef = np.asarray(coef, float)
+    sys = Feedforward(coef, dt).lti()
+    z = np.exp(2j * np.pi * np.asarray(f_hz, float) * dt)
+    H = np.atleast_3d(sys(z))                        # (outputs, inputs [r; y], nf)
+    return np.moveaxis(H[:, : coef.shape[1], :], -1, 0)
 
 
 def sensitivity_functions(G: np.ndarray, K_ff: np.ndarray, K_fb: np.ndarray) -> dict:
