@@ -99,7 +99,14 @@ class Substructure(Protocol):
     model does not drive. ``forces`` are the restoring forces it takes, one per DOF (units of force or moment).
     ``ground`` are the ground-acceleration components it takes (e.g. ``Signals(("x",), "mm/s^2")``).
     ``step(ag, ag_next, f)`` advances from t_k to t_k+1 with the ground accelerations at both ends of the step (a
-    scheme that needs the input within the step interpolates) and the restoring forces f measured at t_k.
+    scheme that needs the input within the step interpolates) and the restoring forces f measured at t_k; ``ag`` and
+    ``ag_next`` are rows of the ground motion, one entry per component (``ag[0]`` with one component).
+
+    Optional: ``driven`` (names of the setup DOFs it drives; the others are held at zero and reported as cross-talk)
+    and ``dt`` (checked against the loop's).
+
+    The loop reads ``target``, ``state`` (and the setup's ``y``, ``f``) as the same array objects for the whole run:
+    write into them (``target[:] = ...``), never rebind them.
     """
 
     dofs: Signals
@@ -116,7 +123,11 @@ class Substructure(Protocol):
 
 @runtime_checkable
 class Compensator(Protocol):
-    """The outer-loop compensator: target r and measurement y in, command u out, all in the setup's DOFs."""
+    """The outer-loop compensator: target r and measurement y in, command u out, all in the setup's DOFs.
+
+    ``step(r, y, u)`` writes u in place (``u[:] = ...``; rebinding the name ``u`` writes nothing). Optional:
+    ``name`` (what the record calls it), ``lti()`` (python-control system from [r; y] to u).
+    """
 
     dofs: Signals
 
@@ -169,7 +180,9 @@ class Plant(Protocol):
     ``step(q)`` writes the actuator commands for the coming sample and returns when the next sample is taken;
     afterwards ``lvdt`` (one per actuator), ``sensors`` (the displacement channels the setup measures from) and
     ``load_cells`` hold it. ``reset()`` goes home and takes the first sample. Arrays are preallocated and
-    overwritten in place.
+    overwritten in place. Optional: ``monitors()`` (extra channels to record), ``lti()`` (python-control system from
+    q to the strokes, possibly followed by the forces) and ``design_model()`` (q -> strokes, what a model-based
+    design uses; default the first outputs of ``lti()``).
     """
 
     dt: float

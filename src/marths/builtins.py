@@ -119,12 +119,17 @@ def design_model(plant):
     """The python-control model of the plant in actuator space that a design uses (q -> strokes).
 
     A plant offers ``design_model()`` (the physical LBCB: the identified transfer functions it was fitted to) or
-    its own ``lti()``; a plant with neither cannot be designed on from its model.
+    its own ``lti()`` (q -> strokes, possibly followed by forces: the first outputs, one per actuator, are used); a
+    plant with neither cannot be designed on from its model.
     """
-    for name in ("design_model", "lti"):
-        fn = getattr(plant, name, None)
-        if callable(fn):
-            return fn()
+    fn = getattr(plant, "design_model", None)
+    if callable(fn):
+        return fn()
+    fn = getattr(plant, "lti", None)
+    if callable(fn):
+        sys = fn()
+        n = len(plant.actuators)
+        return sys[:n, :n] if sys.noutputs > n else sys
     inner = getattr(plant, "inner", None)
     if inner is not None:
         return design_model(inner)

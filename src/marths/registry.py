@@ -62,6 +62,7 @@ class BuildContext:
     dt: float
     setup: Any = None
     plant: Any = None
+    substructure: Any = None
     design_plant: Any = None
     ground: Any = None
     info: dict = field(default_factory=dict)
@@ -87,6 +88,7 @@ def register(kind: str, name: str, factory: Callable, *, keys: dict | None = Non
         raise ConfigError(f"{kind} name {name!r} must be a non-empty string without spaces")
     if not callable(factory):
         raise ConfigError(f"{kind} '{name}': the factory must be callable")
+    _ensure_builtins()
     table = _REGISTRY[kind]
     if name in table and not replace and table[name].factory is not factory:
         raise ConfigError(f"{kind} '{name}' is already registered (by {table[name].origin}); pass replace=True")
@@ -131,11 +133,22 @@ def unregister(kind: str, name: str) -> None:
     _REGISTRY[kind].pop(name, None)
 
 
-def _ensure() -> None:
-    global _BUILTINS_LOADED, _PLUGINS_LOADED
-    if not _BUILTINS_LOADED:
-        _BUILTINS_LOADED = True
+def _ensure_builtins() -> None:
+    """Register marths' own blocks once, before anything else registers (a plug-in may then replace one)."""
+    global _BUILTINS_LOADED
+    if _BUILTINS_LOADED:
+        return
+    _BUILTINS_LOADED = True  # set first: the built-ins register through register(), which calls this
+    try:
         from . import builtins  # noqa: F401  registers the built-in blocks
+    except BaseException:
+        _BUILTINS_LOADED = False
+        raise
+
+
+def _ensure() -> None:
+    global _PLUGINS_LOADED
+    _ensure_builtins()
     if not _PLUGINS_LOADED:
         _PLUGINS_LOADED = True
         load_plugins()

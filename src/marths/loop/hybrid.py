@@ -138,6 +138,11 @@ class HybridLoop:
         self.sub, self.comp, self.setup, self.plant = substructure, compensator, setup, plant
         self.ag = ground_matrix(ground_accel, len(substructure.ground))
         self.dt = float(dt)
+        for role, block in (("plant", plant), ("substructure", substructure), ("compensator", compensator)):
+            bdt = getattr(block, "dt", None)
+            if isinstance(bdt, (int, float)) and not isinstance(bdt, bool) and bdt > 0 \
+                    and abs(bdt - self.dt) > 1e-9 * self.dt:
+                raise ConfigError(f"the {role} runs at dt = {bdt:g} s, the loop at dt = {self.dt:g} s")
         self.stroke_limits = None if stroke_limits is None else np.asarray(stroke_limits, float)
         self.pace = bool(pace)
         self.progress = progress
@@ -174,11 +179,19 @@ class HybridLoop:
         rec = self._allocate(n)
         step_ns = np.zeros(n, dtype=np.int64)
         sub, comp, setup, plant = self.sub, self.comp, self.setup, self.plant
-        self._warm_up()
-        sub.reset()
-        comp.reset()
-        plant.reset()
-        setup.reset()
+        saved_limits = None if self.stroke_limits is None else np.array(setup.stroke_limits, dtype=float)
+        try:
+            self._warm_up()
+            sub.reset()
+            comp.reset()
+            plant.reset()
+            setup.reset()
+        except InterlockError as exc:
+            return LoopResult({name: arr[:0] for name, arr in rec.items()}, 0, step_ns[:0], True,
+                              f"before the first step: {exc}", 0, 0.0, dict(self.layout))
+        except Exception as exc:  # a block that fails on its first call: say which error, record nothing
+            return LoopResult({name: arr[:0] for name, arr in rec.items()}, 0, step_ns[:0], True,
+                              f"{type(exc).__name__} before the first step: {exc}", 0, 0.0, dict(self.layout))
         u = np.zeros(len(setup.dofs))
         q = np.zeros(len(setup.actuators))
         if self.stroke_limits is not None:
@@ -245,6 +258,8 @@ class HybridLoop:
         except Exception as exc:  # keep the samples of any failure, say what it was
             aborted, reason = True, f"{type(exc).__name__}: {exc} at t = {k * dt:.3f} s"
         wall = (clock() - t_start) / 1e9
+        if saved_limits is not None:  # the limits given to this loop are this run's, not the setup's
+            setup.stroke_limits[:] = saved_limits
         if self.progress is not None:
             self.progress(k, n)
         data = {name: arr[:k] for name, arr in rec.items()}

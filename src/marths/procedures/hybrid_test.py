@@ -111,21 +111,25 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
     ctx.plant = plant
     ctx.substructure = substructure if substructure is not None else _make("substructure", cfg, ctx)
     info: dict = {}
+    mode = cfg["compensation"]["mode"]
     if compensator is None:
         made = _make("compensator", cfg, ctx)
         compensator, info = made if isinstance(made, tuple) else (made, {})
-    info = {"mode": cfg["compensation"]["mode"], **ctx.info, **info}
+    else:  # a user object: name it by what it is, not by the configuration's mode
+        mode = getattr(compensator, "name", None) or type(compensator).__name__
+    info = {"mode": mode, **ctx.info, **info}
     return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, "+".join(g.name for g in gms), info)
 
 
-def default_stem(cfg: dict, record_name: str) -> str:
+def default_stem(cfg: dict, record_name: str, mode: str | None = None, setup_kind: str | None = None) -> str:
     """<record>_<scale>pct_<mode>[_<setup>], e.g. elcentro_1940_ns_10pct_ff+fb -> file-system-safe."""
     scale = cfg["record"]["scale"]
     scale = scale[0] if isinstance(scale, list) else scale
     pct = f"{100 * scale:g}".replace(".", "p")
-    stem = f"{record_name}_{pct}pct_{cfg['compensation']['mode']}"
-    if cfg["setup"]["kind"] != "platform":
-        stem += f"_{cfg['setup']['kind']}"
+    stem = f"{record_name}_{pct}pct_{mode or cfg['compensation']['mode']}"
+    kind = setup_kind or cfg["setup"]["kind"]
+    if kind != "platform":
+        stem += f"_{kind}"
     return re.sub(r"[^A-Za-z0-9_.-]", "_", stem.replace("+", "_"))
 
 
@@ -182,7 +186,8 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
                                                     ("substructure", blocks.substructure),
                                                     ("compensator", blocks.compensator))}
     output, figures = None, []
-    stem = cfg["output"]["name"] or default_stem(cfg, blocks.record_name)
+    mode = blocks.design_info.get("mode", cfg["compensation"]["mode"])
+    stem = cfg["output"]["name"] or default_stem(cfg, blocks.record_name, mode, setup_info["kind"])
     if write:
         from ..report import plot_ssp, plot_time_history
         from ..store import write_run
@@ -195,7 +200,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
                 "active_dofs": active}
         output = write_run(out_dir / f"{stem}.h5", data, cfg, metrics, info, res.channels)
         if cfg["output"]["figures"] and res.steps > 1:
-            label = f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %, {cfg['compensation']['mode']}"
+            label = f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %, {mode}"
             for i, d in enumerate(active):
                 ssp = f"{stem}_ssp.png" if i == 0 else f"{stem}_ssp_{d}.png"
                 figures.append(plot_ssp(data, out_dir / ssp, f"SSP: {label}", d, dofs))
@@ -203,7 +208,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     summary = {
         "record": blocks.record_name,
         "scale": cfg["record"]["scale"],
-        "compensation": cfg["compensation"]["mode"],
+        "compensation": mode,
         "dt": dt,
         "steps": res.steps,
         "metrics": {k: metrics[k] for k in (*active, "crosstalk_peak") if k in metrics},
