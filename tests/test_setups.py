@@ -426,7 +426,8 @@ REFUSALS = [
     ("actuators", {"matrix": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0]]}, "setup.actuators.matrix", "2 x 2"),
     ("actuators", {"gains": [1.0], "matrix": [[1.0]]}, "setup.actuators.gains", "exclusive"),
     ("actuators", {"stroke_mm": [[0.0, 0.0]]}, "setup.actuators.stroke_mm", "min < max"),
-    ("actuators", {"force_capacity_kN": [0.0]}, "setup.actuators.force_capacity_kN", "out of range"),
+    ("actuators", {"force_capacity_kN": [0.0]}, "setup.actuators.force_capacity_kN", "must be > 0"),
+    ("actuators", {"stroke_mm": [10.0, 50.0]}, "setup.actuators.stroke_mm", "the home stroke 0 must be in range"),
     ("actuators", {"n": 2, "dofs": ["x"]}, "setup.actuators.dofs", "1 entries for 2"),
     ("actuators", {"gains": [1.0, math.inf]}, "setup.actuators.gains", "finite"),
 ]

@@ -140,7 +140,7 @@ def design_model(plant):
 def no_compensation(options, ctx):
     from .control.compensators import NoCompensation
 
-    return NoCompensation(dofs=ctx.setup.dofs), {}
+    return NoCompensation(dofs=ctx.setup.dofs, dt=ctx.dt), {}
 
 
 def _model_based(mode: str):

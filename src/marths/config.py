@@ -225,7 +225,7 @@ def _daq_section() -> dict[str, Key]:
     from .plant.daqmodel import DAQ_KEYS
 
     keys = {"enabled": Key("bool", None, "put the DAQ model below between the loop and the plant (default: on when "
-                           "any other [daq] key is set)", optional=True)}
+                           "any other [daq] key differs from its default)", optional=True)}
     for name, key in DAQ_KEYS.items():
         if name.endswith("_file"):
             key = Key(**{**key.__dict__, "path": True})
@@ -377,16 +377,17 @@ def _check(section: str, name: str, value: Any, where: str) -> Any:
     return check_value(SCHEMA[section][name], value, f"{where}{section}.{name}")
 
 
-def check_options(keys: dict, values: dict, where: str) -> dict:
-    """Validate a block's option table ``values`` against its ``keys``; returns every key (defaults filled in)."""
+def check_options(keys: dict, values: dict, where: str, context: str = "") -> dict:
+    """Validate a block's option table ``values`` (the table ``where``, e.g. ``compensation.lti``) against its
+    ``keys``; returns every key (defaults filled in). ``context`` prefixes the messages (e.g. the file)."""
     if not isinstance(values, dict):
-        raise ConfigError(f"{where} must be a table of keys")
+        raise ConfigError(f"{context}{where} must be a table of keys")
     out = {}
     for name, value in values.items():
         if name not in keys:
             allowed = ", ".join(keys) if keys else "none"
-            raise ConfigError(f"unknown key '{where}.{name}' (allowed in [{where}]: {allowed})")
-        out[name] = check_value(keys[name], value, f"{where}.{name}")
+            raise ConfigError(f"{context}unknown key '{where}.{name}' (allowed in [{where}]: {allowed})")
+        out[name] = check_value(keys[name], value, f"{context}{where}.{name}")
     for name, key in keys.items():
         if name not in out:
             out[name] = copy.deepcopy(key.default)
@@ -406,7 +407,7 @@ def _option_table(section: str, name: str, value: Any, where: str):
     if kind is None or not isinstance(value, dict) or name not in registry.names(kind):
         return None
     entry = registry.get(kind, name)
-    return check_options(entry.keys, value, f"{where}{section}.{name}")
+    return check_options(entry.keys, value, f"{section}.{name}", where)
 
 
 def options(cfg: dict, section: str, name: str) -> dict:

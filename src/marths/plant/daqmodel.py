@@ -380,8 +380,8 @@ class DAQPlant:
         if self._row >= self._valid:
             name = next(g[0] for g, grp in zip(GROUPS, self._groups) if grp.sequence is not None
                         and not grp.cycle and self._sample >= grp.sequence.shape[0])
-            raise InterlockError(f"{self.where}the {name} noise sequence ended at sample {self._sample} "
-                                 "(cycle it, or give a longer one)")
+            raise InterlockError(f"the {name} noise sequence ({self.where.rstrip('.') or 'daq'}) ended at sample "
+                                 f"{self._sample} (set noise_cycle = true, or give a longer one)")
         Lr = self._rbuf.shape[0]
         self._rpos = self._rpos + 1 if self._rpos + 1 < Lr else 0
         _read(inner.lvdt, inner.sensors, inner.load_cells, self._noise, self._row, self._lsb, self._lo, self._hi,

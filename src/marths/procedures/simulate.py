@@ -29,7 +29,8 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
 
     Parameters
     ----------
-    model : StructuralModel (f_if = 0) or Partition (numerical part + linear experimental part K^E)
+    model : StructuralModel (f_if = 0) or Partition (numerical part + linear experimental part: K^E u, and C^E v +
+        M^E a when the partition has them, with the scheme's velocity and acceleration)
     integrator : scheme name (see :data:`marths.substructure.schemes.INTEGRATORS`)
     ag : (n,) or (n, components) ground acceleration at t_k = k dt, mm/s^2 (the model's iota has one column per
         component); schemes that use the load within or at the end of a step get it from the next sample
@@ -70,9 +71,12 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
     clock = time.perf_counter_ns
     integ.reset()
     stable, k = True, 0
+    has_cm = part is not None and bool(np.any(part.c_exp) or np.any(part.m_exp))
     for k in range(n):
         if part is not None:
             np.dot(part.k_exp, integ.u[idx], out=f)
+            if has_cm:  # the experimental part's damping and mass: K^E u + C^E v + M^E a (7.15)
+                f += part.c_exp @ integ.v[idx] + part.m_exp @ integ.a[idx]
             np.maximum(peak_f, np.abs(f), out=peak_f)
         t0 = clock()
         integ.step_ground(ag[k], f, ag[k + 1] if k + 1 < n else ag[k])

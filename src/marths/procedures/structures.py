@@ -53,7 +53,19 @@ def _inline_matrices(st: dict) -> StructuralModel:
 
 
 def reference_model(cfg: dict):
-    """The whole reference structure of the configuration (what ``marths simulate`` integrates)."""
+    """The whole reference structure of the configuration (what ``marths simulate`` integrates), with
+    ``structure.iota`` when it is given."""
+    model = _reference_model(cfg)
+    iota = cfg["structure"]["iota"]
+    if iota is not None and cfg["structure"]["model"] != "matrices":
+        try:
+            model = model.replace(iota=np.asarray(iota, float))
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"structure.iota: {exc}") from None
+    return model
+
+
+def _reference_model(cfg: dict):
     st = cfg["structure"]
     model = st["model"]
     if model == "sdof":
@@ -62,7 +74,8 @@ def reference_model(cfg: dict):
         return shear_building(st["stories"], st["story_mass"], st["story_stiffness"], st["zeta"], law=_law(st))
     if model == "matrices":
         if st["matrices"]:
-            return from_matrices(st["matrices"], zeta=st["zeta"])
+            iota = None if st["iota"] is None else np.asarray(st["iota"], float)
+            return from_matrices(st["matrices"], zeta=st["zeta"], iota=iota)
         if st["mass_matrix"] is not None and st["stiffness_matrix"] is not None:
             return _inline_matrices(st)
         raise ConfigError("structure.model = 'matrices' needs structure.matrices (an NPZ file or a CSV folder) or "
@@ -104,7 +117,8 @@ def numerical_part(cfg: dict):
     """The partition of the reference at the interface DOFs (the model the hybrid loop integrates)."""
     st = cfg["structure"]
     if st["model"] == "sdof":
-        return sdof_chapter7(sdof_parameters(cfg), reference=False)
+        model = sdof_chapter7(sdof_parameters(cfg), reference=False)
+        return model if st["iota"] is None else model.replace(iota=np.asarray(st["iota"], float))
     idx = interface_dofs(cfg)
     KE, CE, ME = experimental_matrices(cfg, len(idx))
     return partition(reference_model(cfg), KE, interface_dofs=idx, c_exp=CE, m_exp=ME).numerical

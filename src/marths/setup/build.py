@@ -51,6 +51,26 @@ def _lengths(value, full):
     return out if isinstance(value, (list, tuple)) else out[0]
 
 
+def _stroke_rows(value, full):
+    """[min, max] for every actuator, or one [min, max] row per actuator."""
+    if isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           for v in value):
+        value = [list(value)]
+    if (not isinstance(value, list) or not value or not all(isinstance(r, list) and len(r) == 2 for r in value)
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for r in value for v in r)):
+        raise ConfigError(f"{full} = {value!r} must be [min, max] or one [min, max] row per actuator")
+    return [[float(v) for v in r] for r in value]
+
+
+def _numbers_or_number(value, full):
+    """A number for every actuator, or one per actuator."""
+    vals = [value] if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    if not isinstance(vals, list) or not vals or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                         for v in vals):
+        raise ConfigError(f"{full} = {value!r} must be a number or a list of numbers")
+    return [float(v) for v in vals]
+
+
 def _common_keys() -> dict:
     return {
         "names": Key("strlist", None, "actuator names (default A1 .. An)", optional=True),
@@ -58,13 +78,13 @@ def _common_keys() -> dict:
                             "the actuator names)", optional=True),
         "load_cell_names": Key("strlist", None, "load cells, one per actuator (default: the actuator names)",
                                optional=True),
-        "stroke_mm": Key("matrix", copy.deepcopy(_STROKE), _STROKE_DOC),
-        "force_capacity_kN": Key("list", None, "force capacity |tau|, kN: [one for every actuator] or one per actuator "
+        "stroke_mm": Key("any", copy.deepcopy(_STROKE), _STROKE_DOC, validate=_stroke_rows),
+        "force_capacity_kN": Key("any", None, "force capacity |tau|, kN: one for every actuator or one per actuator "
                                  "(default unknown: no limit); for the interlocks", 0.0, math.inf, lo_open=True,
-                                 optional=True),
-        "velocity_mm_s": Key("list", None, "velocity capacity |dq/dt|, mm/s: [one for every actuator] or one per "
+                                 optional=True, validate=_numbers_or_number),
+        "velocity_mm_s": Key("any", None, "velocity capacity |dq/dt|, mm/s: one for every actuator or one per "
                              "actuator (default unknown: no limit); for the interlocks", 0.0, math.inf, lo_open=True,
-                             optional=True),
+                             optional=True, validate=_numbers_or_number),
     }
 
 
