@@ -589,3 +589,18 @@ def test_warnings_free_construction():
         warnings.simplefilter("error")
         LTIPlant((SISO_NUM, SISO_DEN), 1e-3)
         LTIModel.from_zpk(*marths_zpk())
+
+
+def test_roots_in_hz_apply_to_a_model_file_too(tmp_path):
+    """roots_unit = "Hz" scales the roots of a zeros/poles/gain file as it does inline ones: a pole at 10 Hz is at
+    -2 pi 10 rad/s, so the DC gain of k / (s + 2 pi 10) is k / (20 pi)."""
+    from marths.config import check_options
+    from marths.plant.lti import LTI_PLANT_KEYS, _model_from_options
+
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"zeros": [], "poles": [-10.0], "gain": 100.0}))
+    for unit, pole in (("rad/s", -10.0), ("Hz", -2 * np.pi * 10.0)):
+        opts = check_options(LTI_PLANT_KEYS, {"file": str(path), "roots_unit": unit}, "plant.lti")
+        m = _model_from_options(opts, "plant.lti.")
+        dc = LTIPlant(m, 1e-3).lti(strokes_only=True).dcgain()
+        assert float(np.squeeze(dc)) == pytest.approx(100.0 / -pole, rel=1e-9)

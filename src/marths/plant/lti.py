@@ -1102,7 +1102,8 @@ def _model_from_options(opts: dict, where: str) -> LTIModel:
                               f"{', '.join(given)})")
         from .model_files import load_model
 
-        m = load_model(opts["file"])
+        hz = opts.get("roots_unit", "rad/s") == "Hz"
+        m = load_model(opts["file"], 2.0 * np.pi if hz else 1.0)
         if opts.get("dt") is not None:
             if m.dt is not None and abs(m.dt - opts["dt"]) > 1e-12 * opts["dt"]:
                 raise ConfigError(f"{where}dt = {opts['dt']:g} differs from the file's dt = {m.dt:g}")

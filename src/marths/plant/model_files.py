@@ -56,7 +56,7 @@ def _cell(e):
     return a.ravel().tolist()
 
 
-def model_from_mapping(values: dict, where: str) -> LTIModel:
+def model_from_mapping(values: dict, where: str, roots_scale: float = 1.0) -> LTIModel:
     """An :class:`LTIModel` from a mapping of the keys above (``where`` names the source in messages)."""
     prefix = f"{where}: "
     present = {k for g in _GROUPS for k in g if values.get(k) is not None}
@@ -86,7 +86,7 @@ def model_from_mapping(values: dict, where: str) -> LTIModel:
     gain = v["gain"]
     if _siso(v["zeros"]) and _siso(v["poles"]) and np.size(gain) == 1:
         gain = float(np.asarray(gain, dtype=float).ravel()[0])
-    return LTIModel.from_zpk(v["zeros"], v["poles"], gain, dt, prefix)
+    return LTIModel.from_zpk(v["zeros"], v["poles"], gain, dt, prefix, roots_scale)
 
 
 def _siso(roots) -> bool:
@@ -148,8 +148,9 @@ def _load_mat(path: Path, where: str) -> dict:
     return data
 
 
-def load_model(path) -> LTIModel:
-    """The model in ``path`` (.json, .npz or .mat) as an :class:`~marths.plant.lti.LTIModel`."""
+def load_model(path, roots_scale: float = 1.0) -> LTIModel:
+    """The model in ``path`` (.json, .npz or .mat) as an :class:`~marths.plant.lti.LTIModel` (``roots_scale``
+    multiplies zeros and poles given as roots: 2 pi for roots in Hz)."""
     path = Path(path)
     where = f"model file '{path}'"
     if not path.is_file():
@@ -163,6 +164,6 @@ def load_model(path) -> LTIModel:
         data = _load_mat(path, where)
     else:
         raise ConfigError(f"{where}: unknown format '{ext}' (.json, .npz or .mat)")
-    model = model_from_mapping(data, where)
+    model = model_from_mapping(data, where, roots_scale)
     model.source = f"{model.source} from {path.name}"
     return model
