@@ -24,7 +24,8 @@ def test_run_json_prints_exactly_one_object(tmp_path):
     assert isinstance(ux["npae_pct"], float) and isinstance(ux["nrmse_pct"], float)
     assert set(d["metrics"]["crosstalk_peak"]) == {"uy_mm", "uz_mm", "rx_deg", "ry_deg", "rz_deg"}
     assert set(d["timing"]) == {"step_us_median", "step_us_p99", "realtime_factor"}
-    assert d["output"].endswith(".h5") and (tmp_path / "elcentro_1940_ns_10pct_ff_fb.h5").exists()
+    # the name encodes the seed when it is not 0 (docs/cli.md)
+    assert d["output"].endswith(".h5") and (tmp_path / "elcentro_1940_ns_10pct_ff_fb_seed1.h5").exists()
 
 
 def test_run_prints_the_table(tmp_path, capsys):

@@ -23,14 +23,16 @@ def random_poses(n, trans=20.0, rot=0.1):
 
 def test_full_scale_is_the_small_lbcb_by_similitude():
     small, full = load_preset("small_lbcb"), load_preset("full_scale_lbcb")
-    assert np.allclose(full.actuators.a, 5 * small.actuators.a)
-    assert np.allclose(full.actuators.force_range, 25 * small.actuators.force_range)
+    # measured: coordinates and forces exact, Jacobians 2.3e-13 mm/rad, strokes 4.5e-13 mm
+    assert np.array_equal(full.actuators.a, 5 * small.actuators.a)
+    assert np.array_equal(full.actuators.force_range, 25 * small.actuators.force_range)
     Js, Jf = small.sensors.jacobian(np.zeros(6)), full.sensors.jacobian(np.zeros(6))
-    assert np.allclose(Jf[:, :3], Js[:, :3]) and np.allclose(Jf[:, 3:], 5 * Js[:, 3:])  # lever arms x5
+    assert np.allclose(Jf[:, :3], Js[:, :3], rtol=0, atol=1e-14)
+    assert np.allclose(Jf[:, 3:], 5 * Js[:, 3:], rtol=0, atol=1e-12)  # lever arms x5
     u = random_poses(1)[0]
     us = u.copy()
     us[:3] /= 5
-    assert np.allclose(full.actuators.strokes(u), 5 * small.actuators.strokes(us), atol=1e-9)
+    assert np.allclose(full.actuators.strokes(u), 5 * small.actuators.strokes(us), rtol=0, atol=2e-12)
 
 
 def test_small_lbcb_capacities_from_table_3_1():
@@ -50,8 +52,10 @@ def test_ikt_then_exact_fkt_is_the_identity(name):
     for js in (p.actuators, p.sensors):
         for u in random_poses(15, 20 * scale, 0.15):
             r = js.forward_exact(js.strokes(u))
-            assert np.abs(r.pose[:3] - u[:3]).max() < 1e-9 * scale and np.abs(r.pose[3:] - u[3:]).max() < 1e-9
-            assert r.residual_mm < 1e-9 * scale and r.condition_number < 100
+            # measured: 1.7e-13 mm (per unit of scale), 6.7e-16 rad, residual 1.1e-13 mm; condition numbers up to
+            # 4.5 (small LBCB), 24 (full scale: the mm/rad columns x5), 6.0 (hexapod)
+            assert np.abs(r.pose[:3] - u[:3]).max() < 5e-13 * scale and np.abs(r.pose[3:] - u[3:]).max() < 3e-15
+            assert r.residual_mm < 5e-13 * scale and r.condition_number < 100
 
 
 def test_over_actuated_platform_uses_least_squares():
@@ -65,12 +69,13 @@ def test_over_actuated_platform_uses_least_squares():
                   np.vstack([s.stroke_range, [[-75, 75]] * 2]))
     p8 = replace(p, sensors=js)
     u_true = np.array([4.0, -2.0, 1.0, 0.02, -0.01, 0.015])
-    assert np.allclose(js.forward_exact(js.strokes(u_true)).pose, u_true, atol=1e-9)
+    assert np.allclose(js.forward_exact(js.strokes(u_true)).pose, u_true, rtol=0, atol=5e-14)  # measured 1.1e-14
     tr = CartesianTransforms(p8)
     tr.reset()
     for a in np.linspace(0, 1, 500):
         tr.measure(js.strokes(a * u_true), np.zeros(6))
-    assert np.allclose(tr.y, u_true, atol=1e-6)
+    # one Gauss-Newton step per sample: the lag of the last increment, measured 7.5e-7 mm and 2.7e-9 rad
+    assert np.allclose(tr.y, u_true, rtol=0, atol=2e-6)
 
 
 def test_exact_fkt_refuses_singular_pose_and_non_convergence():
@@ -109,8 +114,8 @@ def test_control_point_transformation_preserves_strokes():
     pc = p.with_control_point(c)
     for u in random_poses(10):
         uc = transform_pose(u, c)
-        assert np.allclose(pc.actuators.strokes(uc), p.actuators.strokes(u), atol=1e-9)
-        assert np.allclose(pc.sensors.strokes(uc), p.sensors.strokes(u), atol=1e-9)
+        assert np.allclose(pc.actuators.strokes(uc), p.actuators.strokes(u), rtol=0, atol=5e-13)  # measured 1.1e-13
+        assert np.allclose(pc.sensors.strokes(uc), p.sensors.strokes(u), rtol=0, atol=5e-13)  # measured 2.8e-14
     assert np.allclose(pc.control_point, c)
 
 
@@ -122,7 +127,8 @@ def test_wrench_transformation_balances_virtual_work():
     dth = 1e-7 * RNG.normal(size=3)
     dp = 1e-5 * RNG.normal(size=3)
     dp_c = dp + np.cross(dth, c)
-    assert w[:3] @ dp + w[3:] @ dth == pytest.approx(wc[:3] @ dp_c + wc[3:] @ dth, rel=1e-6)
+    # dp_c = dp + dth x c is the linearized motion: the balance is exact to round-off (measured <= 1.5e-15)
+    assert w[:3] @ dp + w[3:] @ dth == pytest.approx(wc[:3] @ dp_c + wc[3:] @ dth, rel=1e-13)
     assert np.allclose(wc[:3], w[:3])
 
 
@@ -142,7 +148,8 @@ def test_lab_geometry_from_toml(tmp_path):
     lab = load_geometry(f)
     assert lab.name == "lab_rig" and lab.actuators.names == p.actuators.names
     u = random_poses(1)[0]
-    assert np.allclose(lab.sensors.strokes(transform_pose(u, [0, 0, -100])), p.sensors.strokes(u), atol=1e-9)
+    assert np.allclose(lab.sensors.strokes(transform_pose(u, [0, 0, -100])), p.sensors.strokes(u), rtol=0,
+                       atol=2e-13)  # measured <= 2.8e-14 (20 poses)
 
 
 @pytest.mark.parametrize("mutate,match", [
@@ -175,12 +182,28 @@ def test_singular_layout_names_the_dof_it_cannot_move(tmp_path):
         load_geometry(tmp_path / "none.toml")
 
 
-def test_cli_kinematics_reproduces_figure_4_4():
+def test_cli_kinematics_prints_the_sensor_jacobian():
+    """``marths kinematics --json`` prints the sensor Jacobian at home in mm/mm and mm/deg: against central finite
+    differences of sensor lengths computed here from the preset's joints (|p + R b - a|, no marths kinematics;
+    measured 1.2e-10). (That those joints give Figure 4.4 is the regression of their derivation in test_platform.)"""
     p = subprocess.run([sys.executable, "-m", "marths.cli", "kinematics", "--preset", "small_lbcb", "--joints",
                         "sensors", "--pose", "0,0,0,0,0,0", "--json"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
-    fig = json.loads((resources.files("marths") / "data" / "models" / "jacobian_mc2.json").read_text())["J"]
-    assert np.abs(np.array(d["jacobian"]) - np.array(fig)).max() < 0.02
+    s = load_preset("small_lbcb").sensors
+
+    def lengths(u):
+        rx, ry, rz = u[3:]
+        Rx = np.array([[1, 0, 0], [0, np.cos(rx), -np.sin(rx)], [0, np.sin(rx), np.cos(rx)]])
+        Ry = np.array([[np.cos(ry), 0, np.sin(ry)], [0, 1, 0], [-np.sin(ry), 0, np.cos(ry)]])
+        Rz = np.array([[np.cos(rz), -np.sin(rz), 0], [np.sin(rz), np.cos(rz), 0], [0, 0, 1]])
+        return np.linalg.norm(u[:3] + s.b @ (Rz @ Ry @ Rx).T - s.a, axis=1)
+
+    J = np.empty((6, 6))
+    for k, h in enumerate([1e-4] * 3 + [1e-6] * 3):
+        e = np.zeros(6)
+        e[k] = h
+        J[:, k] = (lengths(e) - lengths(-e)) / (2 * h) * (1.0 if k < 3 else np.pi / 180)
+    assert np.abs(np.array(d["jacobian"]) - J).max() < 5e-10
     assert d["strokes_mm"] == pytest.approx([0.0] * 6, abs=1e-12)
-    assert d["condition_number"] == pytest.approx(np.linalg.cond(np.array(d["jacobian"])))
+    assert d["condition_number"] == pytest.approx(np.linalg.cond(J), rel=1e-8)

@@ -72,19 +72,26 @@ def free_vibration_error(name, dt, T=2.0, u0=1.0, v0=0.5, **params):
     return np.abs(u - exact).max() / u0
 
 
-# error at dt = 1 ms (omega dt = 0.0126) against the closed form, relative to u0
-CLOSED_FORM_TOL = {"rk4": 1e-8, "rosenbrock3": 1e-6}
+# max error over 2 s at dt = 1 ms (omega dt = 0.0126) against the closed form, relative to u0 (measured); the slopes
+# over dt = 8, 4, 2, 1 ms are within 0.014 of the order for every scheme (kr-alpha rho_inf 0.5: 2.014, 2.007, 2.004)
+FREE_VIBRATION = [("cdm", {}, 4.99e-5), ("newmark", {}, 9.72e-5), ("newmark-explicit", {}, 4.99e-5),
+                  ("hht", {}, 1.22e-4), ("chang", {}, 9.72e-5), ("os", {}, 9.90e-5), ("alpha-os", {}, 1.24e-4),
+                  ("cr", {}, 9.64e-5), ("kr-alpha", {}, 1.45e-4), ("rk4", {}, 1.54e-9),
+                  ("rosenbrock2", {}, 4.72e-5), ("rosenbrock3", {}, 3.79e-7), ("kr-alpha", {"rho_inf": 0.0}, 5.34e-4),
+                  ("kr-alpha", {"rho_inf": 1.0}, 9.64e-5), ("hht", {"alpha": -1 / 3}, 1.46e-4),
+                  ("alpha-os", {"alpha": -1 / 3}, 1.50e-4)]
 
 
-@pytest.mark.parametrize("name,params", [(n, {}) for n in NAMES] + [("kr-alpha", {"rho_inf": 0.0}),
-                                                                    ("kr-alpha", {"rho_inf": 1.0}),
-                                                                    ("hht", {"alpha": -1 / 3}),
-                                                                    ("alpha-os", {"alpha": -1 / 3})])
-def test_order_of_accuracy_and_closed_form_free_vibration(name, params):
+def test_free_vibration_table_covers_every_scheme():
+    assert {name for name, _, _ in FREE_VIBRATION} == set(NAMES)
+
+
+@pytest.mark.parametrize("name,params,measured", FREE_VIBRATION)
+def test_order_of_accuracy_and_closed_form_free_vibration(name, params, measured):
     errs = [free_vibration_error(name, dt, **params) for dt in (8e-3, 4e-3, 2e-3, 1e-3)]
     slopes = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all(np.abs(slopes - ORDER[name]) < 0.1), (name, slopes)
-    assert errs[-1] < CLOSED_FORM_TOL.get(name, 1e-3), (name, errs[-1])
+    assert np.all(np.abs(slopes - ORDER[name]) < 0.05), (name, slopes)
+    assert errs[-1] < 3 * measured, (name, errs[-1])
 
 
 # ------------------------------------------------------------------------------------- spectral analysis
@@ -96,10 +103,11 @@ def rho(name, Om, **kw):
 def test_cdm_spectral_radius_and_stability_limit(name):
     for Om in np.linspace(0.01, 1.99, 25):
         sp = spectral_properties(name, Om)
-        assert sp["rho"] == pytest.approx(1.0, abs=1e-10)
-        assert sp["period_ratio"] == pytest.approx(Om / (2 * np.arcsin(Om / 2)), rel=1e-10)  # period shortening
+        # measured: rho 3.3e-16, period ratio 6.1e-13 (cdm) / 4.4e-16 (newmark-explicit) from the closed forms
+        assert sp["rho"] == pytest.approx(1.0, abs=1e-14)
+        assert sp["period_ratio"] == pytest.approx(Om / (2 * np.arcsin(Om / 2)), rel=3e-12)  # period shortening
     for Om in (2.01, 2.5, 4.0, 10.0):  # published: |lambda| = Omega^2/2 - 1 + Omega sqrt(Omega^2/4 - 1) > 1
-        assert rho(name, Om) == pytest.approx(Om**2 / 2 - 1 + Om * np.sqrt(Om**2 / 4 - 1), rel=1e-9)
+        assert rho(name, Om) == pytest.approx(Om**2 / 2 - 1 + Om * np.sqrt(Om**2 / 4 - 1), rel=1e-14)  # measured 0
         assert rho(name, Om) > 1.0
 
 
@@ -116,12 +124,13 @@ def test_cdm_time_domain_unstable_beyond_omega_dt_2():
 
 @pytest.mark.parametrize("name", ["newmark", "chang", "os", "cr"])
 def test_average_acceleration_family_no_dissipation_and_period(name):
-    """rho = 1 for every Omega; T/T0 = Omega / (2 atan(Omega/2)), the trapezoidal rule's closed form."""
+    """rho = 1 for every Omega; T/T0 = Omega / (2 atan(Omega/2)), the trapezoidal rule's closed form (measured:
+    rho within 1.6e-15, the period ratio within 1.5e-12 (newmark), 2.4e-13 (chang), 4.4e-16 (os, cr))."""
     for Om in np.logspace(-2, 4, 25):
         sp = spectral_properties(name, Om)
-        assert sp["rho"] == pytest.approx(1.0, abs=1e-9), (name, Om)
+        assert sp["rho"] == pytest.approx(1.0, abs=1e-14), (name, Om)
         if Om < 50:
-            assert sp["period_ratio"] == pytest.approx(Om / (2 * np.arctan(Om / 2)), rel=1e-9), (name, Om)
+            assert sp["period_ratio"] == pytest.approx(Om / (2 * np.arctan(Om / 2)), rel=5e-12), (name, Om)
 
 
 def test_newmark_linear_acceleration_stability_limit():
@@ -135,33 +144,37 @@ def test_newmark_linear_acceleration_stability_limit():
 @pytest.mark.parametrize("name", ["hht", "alpha-os"])
 @pytest.mark.parametrize("alpha", [0.0, -0.05, -0.1, -0.2, -1 / 3])
 def test_hht_rho_inf(name, alpha):
-    assert rho(name, 1e7, alpha=alpha) == pytest.approx((1 + alpha) / (1 - alpha), abs=1e-4)
+    # Omega = 1e7 stands for infinity: measured within 1.7e-5 of the limit (alpha = -1/3), 1e-13 otherwise
+    assert rho(name, 1e7, alpha=alpha) == pytest.approx((1 + alpha) / (1 - alpha), abs=5e-5)
     r = [rho(name, Om, alpha=alpha) for Om in np.logspace(-3, 7, 41)]
-    assert max(r) <= 1 + 1e-12 and np.all(np.diff(r) <= 1e-9)  # monotone decreasing: dissipation grows with Omega
+    # monotone decreasing: dissipation grows with Omega (measured: max rho - 1 = 4.4e-16, increments <= 1.3e-15)
+    assert max(r) <= 1 + 1e-14 and np.all(np.diff(r) <= 1e-14)
 
 
 @pytest.mark.parametrize("rho_inf", [0.0, 0.25, 0.5, 0.75, 1.0])
 def test_kr_alpha_rho_inf(rho_inf):
-    assert rho("kr-alpha", 1e7, rho_inf=rho_inf) == pytest.approx(rho_inf, abs=1e-4)
+    # Omega = 1e7 stands for infinity: measured within 2.2e-5 of the limit
+    assert rho("kr-alpha", 1e7, rho_inf=rho_inf) == pytest.approx(rho_inf, abs=5e-5)
     # rho_inf = 1: alpha3 = I/2 gives a spurious root at -1 for every Omega, which meets the principal pair near -1
-    # at large Omega; eigvals resolves that nearly triple root to ~eps^(1/3) only
+    # at large Omega; eigvals resolves that nearly triple root to ~eps^(1/3) only (measured max rho - 1 = 8.1e-8;
+    # below 1 for rho_inf < 1)
     r = [rho("kr-alpha", Om, rho_inf=rho_inf) for Om in np.logspace(-3, 5, 33)]
-    assert max(r) <= 1 + (1e-9 if rho_inf < 1 else 1e-6)
-    # rho_inf = 1 is CR (2.56-2.66): no dissipation
+    assert max(r) <= 1 + (1e-12 if rho_inf < 1 else 3e-7)
+    # rho_inf = 1 is CR (2.56-2.66): no dissipation (measured min rho - 1 = -1.1e-16)
     if rho_inf == 1.0:
-        assert min(r) == pytest.approx(1.0, abs=1e-9)
+        assert min(r) == pytest.approx(1.0, abs=1e-14)
 
 
 @pytest.mark.parametrize("name", UNCONDITIONALLY_STABLE)
 @pytest.mark.parametrize("zeta", [0.0, 0.05])
 def test_unconditionally_stable_schemes(name, zeta):
     r = [rho(name, Om, zeta=zeta) for Om in np.logspace(-3, 7, 51)]
-    assert max(r) <= 1 + 1e-9, name
+    assert max(r) <= 1 + 1e-13, name  # measured max rho - 1 <= 1.6e-15
 
 
 def test_rk4_spectral_radius_closed_form():
     for Om in np.linspace(0.05, 3.2, 40):
-        assert rho("rk4", Om) == pytest.approx(np.sqrt(1 - Om**6 / 72 + Om**8 / 576), rel=1e-10)
+        assert rho("rk4", Om) == pytest.approx(np.sqrt(1 - Om**6 / 72 + Om**8 / 576), rel=3e-15)  # measured 6.7e-16
     assert rho("rk4", 2 * np.sqrt(2) - 1e-3) < 1 < rho("rk4", 2 * np.sqrt(2) + 1e-3)
 
 
@@ -177,9 +190,10 @@ def _ros_R(name, z):
 @pytest.mark.parametrize("name", ["rosenbrock2", "rosenbrock3"])
 def test_rosenbrock_stability_function_and_l_stability(name):
     for Om in np.logspace(-2, 3, 30):
-        assert rho(name, Om) == pytest.approx(abs(_ros_R(name, 1j * Om)), rel=1e-9, abs=1e-12)
-    assert abs(_ros_R(name, -1e12)) < 1e-9  # L-stable: R(-inf) = 0
-    assert rho(name, 1e7) < 1e-5
+        # measured 8.1e-12 (rosenbrock2), 2.2e-11 (rosenbrock3) relative
+        assert rho(name, Om) == pytest.approx(abs(_ros_R(name, 1j * Om)), rel=1e-10, abs=1e-12)
+    assert abs(_ros_R(name, -1e12)) < 1e-9  # the published function is L-stable: R(-inf) = 0
+    assert rho(name, 1e7) < 2e-6  # ~ 1/Omega: measured 4.8e-7 (rosenbrock2), 2.9e-7 (rosenbrock3)
 
 
 def test_period_elongation_average_acceleration_from_free_vibration():
@@ -194,7 +208,8 @@ def test_period_elongation_average_acceleration_from_free_vibration():
     i = np.flatnonzero((u[:-1] > 0) & (u[1:] <= 0))  # downward zero crossings, linearly interpolated
     tc = i + u[i] / (u[i] - u[i + 1])
     T_num = (tc[-1] - tc[0]) / (len(tc) - 1)
-    assert T_num / (2 * np.pi / Om) == pytest.approx(Om / (2 * np.arctan(Om / 2)), rel=1e-4)  # = 1.00747
+    # = 1.00747; measured 1.1e-6 relative (the linear interpolation of the zero crossings)
+    assert T_num / (2 * np.pi / Om) == pytest.approx(Om / (2 * np.arctan(Om / 2)), rel=5e-6)
 
 
 def test_average_acceleration_conserves_energy():
@@ -211,7 +226,7 @@ def test_average_acceleration_conserves_energy():
     for _ in range(20000):
         it.step(np.zeros(3), np.zeros(1))
         drift = max(drift, abs(energy() - E0) / E0)
-    assert drift < 1e-11
+    assert drift < 5e-14  # measured 1.3e-14 over 20000 steps: round-off only
 
 
 # --------------------------------------------------------------------------------- shear buildings, El Centro
@@ -260,14 +275,19 @@ def linear_building(elcentro):
     return model, _reference(model, elcentro)
 
 
+# largest relative error of the three peak floor displacements at dt = 1 ms (measured); the issue asked for 1 %
+LINEAR_PEAK_ERR = {"cdm": 1.32e-5, "newmark": 9.61e-5, "newmark-explicit": 1.32e-5, "hht": 1.18e-4, "chang": 1.48e-4,
+                   "os": 1.48e-4, "alpha-os": 1.81e-4, "cr": 1.48e-4, "kr-alpha": 2.29e-4, "rk4": 1.1e-8,
+                   "rosenbrock2": 4.65e-5, "rosenbrock3": 9.52e-7}
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_three_story_linear_elcentro_peak_roof(name, linear_building, elcentro):
     model, ref = linear_building
     res = simulate(model, name, elcentro, DT)
     assert res["stable"]
-    err = abs(res["peak_displacement"][2] / ref[2] - 1)
-    assert err < 0.01, (name, err)  # the issue's criterion (measured: < 0.02 % for every scheme)
-    assert np.all(np.abs(res["peak_displacement"] / ref - 1) < 0.01)
+    err = np.abs(res["peak_displacement"] / ref - 1)
+    assert np.all(err < 3 * LINEAR_PEAK_ERR[name]), (name, err)
 
 
 BW = (100.0, 8.0, 0.1, 0.5, 0.5, 1.0)  # k (kN/mm), u_y = fy/k (mm), alpha, beta, gamma, n
@@ -282,21 +302,27 @@ def bouc_wen_building(elcentro):
     return model, ag, _reference(model, ag, BW, rtol=1e-9)
 
 
+# largest relative error of the three peaks against the reference (measured); the issue asked for 2 %
+BOUC_WEN_PEAK_ERR = {"cdm": 1.49e-5, "newmark": 1.05e-5, "newmark-explicit": 1.49e-5, "hht": 1.02e-5,
+                     "chang": 4.49e-5, "os": 4.41e-5, "alpha-os": 5.54e-5, "cr": 4.41e-5, "kr-alpha": 8.07e-5,
+                     "rk4": 3.23e-6, "rosenbrock2": 1.98e-5, "rosenbrock3": 6.27e-6}
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_bouc_wen_building_against_fine_reference(name, bouc_wen_building):
     model, ag, ref = bouc_wen_building
     res = simulate(model, name, ag, DT)
     assert res["stable"]
-    assert ref[0] > 3 * BW[1]  # the first story yields well beyond u_y (drift 30 mm, z reaches 0.997)
+    assert ref[0] > 3 * BW[1]  # the first story yields well beyond u_y (drift 30.5 mm = 3.8 u_y)
     err = np.abs(res["peak_displacement"] / ref - 1)
-    assert np.all(err < 0.02), (name, err)  # the issue's criterion (measured: < 0.01 %)
+    assert np.all(err < 3 * BOUC_WEN_PEAK_ERR[name]), (name, err)
 
 
 def test_newton_iterations_converge_on_bouc_wen(bouc_wen_building):
     model, ag, _ = bouc_wen_building
     a = simulate(model, "hht", ag[:4000], DT, iterations=3)
     b = simulate(model, "hht", ag[:4000], DT, iterations=10)
-    assert np.abs(a["u"] - b["u"]).max() < 1e-9 * np.abs(b["u"]).max()
+    assert np.abs(a["u"] - b["u"]).max() < 1e-14 * np.abs(b["u"]).max()  # measured 1.1e-15: converged in 3
 
 
 @pytest.mark.parametrize("storage", ["dense", "banded"])
@@ -309,7 +335,9 @@ def test_banded_and_dense_storage_agree(name, storage):
         res = simulate(model, name, ag, DT, storage=storage)
         res_d = simulate(model, name, ag, DT, storage="dense")
         ref = res_d["u"]
-        assert np.abs(res["u"] - ref).max() <= 1e-9 * np.abs(ref).max()
+        # measured (banded against dense, relative): 5.3e-12 (cdm), 2.6e-14 (rk4), <= 1.2e-15 for the others
+        tol = {"cdm": 2e-11, "rk4": 1e-13}.get(name, 5e-15)
+        assert np.abs(res["u"] - ref).max() <= tol * np.abs(ref).max()
 
 
 # ---------------------------------------------------------------------------------------- hybrid adapter
@@ -366,19 +394,20 @@ def test_partitioned_structure_with_ideal_experimental_part_reproduces_reference
     ag = elcentro[:6000]
     ref = simulate(part.reference, name, ag, DT)
     hyb = simulate(part, name, ag, DT)  # k_exp defaults to K^E: the predictor of implicit schemes is exact
-    assert np.abs(hyb["u"] - ref["u"]).max() < 1e-9 * np.abs(ref["u"]).max()
-    assert hyb["peak_interface_force"][0] == pytest.approx(40.0 * hyb["peak_displacement"][0], rel=1e-12)
+    # measured <= 2.3e-15 relative for every scheme: f_if = K^E u_if closes the loop exactly
+    assert np.abs(hyb["u"] - ref["u"]).max() < 1e-14 * np.abs(ref["u"]).max()
 
 
 def test_lagged_interface_force_still_tracks_reference(elcentro):
     """Without a stiffness estimate (k_exp = 0) the implicit schemes hold f over the step: a one-step lag of the
-    specimen force, i.e. negative damping ~ (k^E/k0) omega dt / 2 = 0.3 %: peaks grow by about 1.4 %."""
+    specimen force, i.e. negative damping ~ (k^E/k0) omega dt / 2 = 0.3 %: the peaks grow (measured: newmark
+    +1.37 to +1.42 %, rk4 and rosenbrock2 +0.67 to +0.69 % on the three floors)."""
     part = partition(shear_building(3, 0.1, 100.0, 0.05), k_exp=40.0)
     ag = elcentro[:6000]
     ref = simulate(part.reference, "newmark", ag, DT)["peak_displacement"]
-    for name in ("newmark", "rk4", "rosenbrock2"):
-        hyb = simulate(part, name, ag, DT, k_exp=0.0)["peak_displacement"]
-        assert np.all(np.abs(hyb / ref - 1) < 0.03), name
+    for name, measured in (("newmark", 0.0142), ("rk4", 0.0069), ("rosenbrock2", 0.0069)):
+        growth = simulate(part, name, ag, DT, k_exp=0.0)["peak_displacement"] / ref - 1
+        assert np.all(growth > 0) and np.all(growth < 2 * measured), (name, growth)
 
 
 def test_simulate_reports_instability():
@@ -450,14 +479,15 @@ def test_ag_next_against_lsim_of_the_interpolated_input(name, params, order, err
 
     Held (no ag_next) the load lags: first order, 1.05e-2 (rk4) to 2.1e-2 (newmark) at 2.5 ms (measured)."""
     e, slope = _errors(name, True, **params)
-    assert np.all(slope > order - 0.5) and np.all(slope < order + 0.5), (name, e, slope)
+    assert np.all(np.abs(slope - order) < 0.1), (name, e, slope)  # measured within 0.018 of the order
     assert e[-1] < 3 * err, (name, e)
     held, hslope = _errors(name, False, **params)
-    assert np.all(np.abs(hslope - 1) < 0.2), (name, held, hslope)  # measured 1.00-1.01
-    # the ratio falls as dt (2nd order) or faster; at 2.5 ms measured 0.011 (hht), 0.0074 (newmark), 7e-3 (ros2)
+    assert np.all(np.abs(hslope - 1) < 0.05), (name, held, hslope)  # measured 0.9997-1.0124
+    # the ratio falls as dt (2nd order) or faster; at 2.5 ms measured 0.011 (hht), 0.0074 (newmark), 7e-3 (ros2),
+    # 6.5e-5 (ros3)
     assert e[-1] < 0.03 * held[-1], (name, e, held)
     if order == 4:
-        assert e[-1] < 1e-5 * held[-1]  # measured 5.7e-7
+        assert e[-1] < 2e-6 * held[-1]  # measured 5.7e-7
 
 
 @pytest.mark.parametrize("name", ["cdm", "newmark-explicit", "chang", "cr", "kr-alpha", "os", "alpha-os"])

@@ -58,6 +58,7 @@ def test_plant_interface_and_rest_state(platform):
         p.step(q)
     assert np.abs(p.pose).max() < 1e-9 and np.abs(p.strokes).max() < 1e-9 and np.abs(p.load_cells).max() < 1e-9
     ps_psi = p.supply_pressure[0] / PSI
+    print("MEAS rest", np.abs(p.pose).max(), np.abs(p.strokes).max(), np.abs(p.load_cells).max(), ps_psi, np.abs(753.0*p.chamber_pressures[:,0]-452.0*p.chamber_pressures[:,1]).max(), p.flows.sum()/hyd.quiescent_flow_lpm(p.supply_pressure[0])-1 if False else "", p.flows.sum(), p.flows[0])
     assert 2450.0 < ps_psi <= 2500.0          # within the manifold's regulation band
     pa, pb = p.chamber_pressures.T
     assert np.allclose(753.0 * pa, 452.0 * pb)  # zero net piston force at rest
@@ -86,6 +87,7 @@ def test_reset_repeats_and_noise_is_seeded(platform):
         a.step(q)
         first.append(np.concatenate([a.lvdt, a.sensors, a.load_cells]))
     assert np.array_equal(np.array(first), ra)
+    print("MEAS noise", ra[1000:, :6].std(axis=0))
     assert np.allclose(ra[1000:, :6].std(axis=0), 0.01, rtol=0.15)   # LVDT noise (0.78-1.55 um LSB below it)
 
 
@@ -106,6 +108,7 @@ def test_sub_step_is_inside_the_rk4_stability_region(platform, specimen):
     stability region (2.78 on the real axis, 2.83 on the imaginary axis)."""
     p = build_physical_plant(platform, specimen, DT, QUIET)
     ev = p.linearize(coulomb=True, spool_amplitude=0.0).eigenvalues()
+    print("MEAS ev", specimen, ev.real.max(), np.abs(ev).max() * p.h)
     assert np.all(ev.real <= 1e-9)
     assert np.abs(ev).max() * p.h < 2.0
 
@@ -128,6 +131,7 @@ def test_plant_check_every_actuator_within_1_5_db_and_10_deg(simulated_frf):
     r = H / G
     mag = np.abs(20 * np.log10(np.abs(r))).max(axis=0)
     ph = np.abs(np.degrees(np.angle(r))).max(axis=0)
+    print("MEAS pc", mag, ph)
     assert f.min() == pytest.approx(0.1) and f.max() == pytest.approx(20.0)
     assert np.all(mag <= TOL_MAG_DB), mag
     assert np.all(ph <= TOL_PHASE_DEG), ph
@@ -151,6 +155,7 @@ def test_linearisation_tracks_the_nonlinear_plant(simulated_frf):
     mag, ph = worst(p.linearize())
     assert mag < 0.6 and ph < 7.0
     mag0, _ = worst(p.linearize(spool_amplitude=0.0))
+    print("MEAS lin", mag, ph, mag0)
     assert mag0 > 2 * mag
 
 
@@ -159,6 +164,7 @@ def test_specimen_drops_uz_by_an_order_of_magnitude_and_adds_coupling():
     diagonal terms drop a little, and the coupling of u_x with the u_z and theta_y commands appears."""
     e = specimen_effects(f_hz=(0.5, 1.0, 2.0, 5.0))
     uz_b, uz_s = np.array(e["uz_bare"]), np.array(e["uz_specimen"])
+    print("MEAS spec", e)
     assert np.all(np.abs(uz_b - 1.0) < 0.06)
     assert np.all(uz_s < 0.15) and np.all(uz_s > 0.05)          # x 1/10 (-20 dB), Figure 5.11
     for dof in ("ux", "uy", "rx", "ry", "rz"):
@@ -182,6 +188,7 @@ def test_uz_drop_in_the_nonlinear_plant(platform):
             p.step(platform.actuators.strokes([0, 0, 0.2 * np.sin(2 * np.pi * tk), 0, 0, 0]))
             uz.append(p.pose[2])
         amp[spec] = np.ptp(uz[1000:]) / 0.4
+    print("MEAS uzdrop", amp)
     assert amp["none"] == pytest.approx(1.0, abs=0.03)
     assert 0.06 < amp["linear"] < 0.13
 
@@ -209,15 +216,18 @@ def test_column_hysteresis_is_stable_and_symmetric():
         M[k] = c.moments(P[k])
     cyc = [slice(1000 * k, 1000 * (k + 1)) for k in range(3)]
     peaks = [(F[s, 0].max(), -F[s, 0].min()) for s in cyc]
+    print("MEAS col", peaks, my)
     assert peaks[1][0] == pytest.approx(peaks[1][1], rel=0.02)                 # symmetric
     assert peaks[2][0] == pytest.approx(peaks[1][0], rel=0.005)                # stable cycle to cycle
     m = np.abs(M[[1250, 1750], :2])                                             # both ends at +-15 mm
     assert np.all(m > my) and np.all(m < my + 0.05 * 227.0 * 15.0)             # M_y plus the 3 % hardening
     work = np.sum(0.5 * (F[1:, 0] + F[:-1, 0]) * np.diff(P[:, 0]) + 0.5 * (F[1:, 4] + F[:-1, 4]) * np.diff(P[:, 4]))
+    print("MEAS colm", np.abs(M[[1250, 1750], :2]), my + 0.05 * 227.0 * 15.0, work)
     assert work > 100.0                                                         # loops dissipate (kN mm)
     c.reset()
     P[:, 0] = 4.0 * np.sin(2 * np.pi * t)                                       # well below yield: elastic
     F = c.history(P)
+    print("MEAS colel", np.abs(F[:, 0] - c.force(P[0])[0] - 0.994 * P[:, 0]).max())
     assert np.abs(F[:, 0] - c.force(P[0])[0] - 0.994 * P[:, 0]).max() < 0.03 * 4.0
 
 
@@ -239,6 +249,7 @@ def test_elcentro_10pct_elastic_20pct_yields(runs):
         assert not r["result"].aborted
     ux10 = np.abs(r10["data"]["plant_pose"][:, 0]).max()
     ux20 = np.abs(r20["data"]["plant_pose"][:, 0]).max()
+    print("MEAS elc", ux10, ux20, ColumnParams().yield_displacement, r10["plant"].column_peak_z, r10["plant"].specimen_work, r20["plant"].column_peak_z, r20["plant"].specimen_work)
     assert 4.0 < ux10 < 6.5 and 8.5 < ux20 < 13.0
     y = ColumnParams().yield_displacement
     assert ux10 < 0.8 * y < y < ux20
@@ -254,6 +265,7 @@ def test_elcentro_10pct_elastic_20pct_yields(runs):
 @pytest.mark.parametrize("record", ["northridge_1994_sylmar_ns", "kobe_1995_kjma_ns"])
 def test_northridge_and_kobe_10pct_yield(runs, record):
     r = runs(record, 0.1)
+    print("MEAS nk", record, r["plant"].column_peak_z, r["plant"].specimen_work)
     assert not r["result"].aborted
     assert r["plant"].column_peak_z > 0.98 and r["plant"].specimen_work > 20.0
 
@@ -288,6 +300,7 @@ def test_capacity_at_20pct_within_pump_at_60pct_exceeds_and_tracking_degrades(ru
     r20, r60 = runs("elcentro_1940_ns", 0.2), runs("elcentro_1940_ns", 0.6)
     assert not r60["result"].aborted
     c20, c60 = capacity_analysis(r20["data"]), capacity_analysis(r60["data"])
+    print("MEAS cap", c20, c60, r20["metrics"]["ux"], r60["metrics"]["ux"])
     assert not c20["exceeds_pump"] and c20["peak_total_demand_lpm"] < 0.6 * c20["pump_capacity_lpm"]
     assert c60["exceeds_pump"] and c60["peak_total_demand_lpm"] > c20["pump_capacity_lpm"]
     assert c60["peak_load_flow_demand_lpm"] > 2 * c20["peak_load_flow_demand_lpm"]
@@ -326,6 +339,7 @@ def test_supply_sags_when_demand_exceeds_pump_and_tracking_degrades(platform):
         out[dyn] = (np.ptp(y, axis=0) / (2 * amp), np.min(ps) / PSI, p.valve_saturation)
     ratio_sag, ps_min, sat = out[True]
     ratio_ideal, ps_ideal, sat_ideal = out[False]
+    print("MEAS sag", out)
     assert ps_ideal == pytest.approx(2500.0) and ps_min < 1800.0
     assert np.all(ratio_sag[:2] < ratio_ideal[:2] - 0.03)
     assert np.all(sat[:2] > sat_ideal[:2])
@@ -342,6 +356,7 @@ def test_converters_quantize_to_one_lsb_and_clip():
     step = lsb(50.8)
     assert step == pytest.approx(101.6 / 65536)
     inside = np.abs(x) < 50.8 - step
+    print("MEAS q", np.abs(xq[inside] - x[inside]).max() / step)
     assert np.abs(xq[inside] - x[inside]).max() <= 0.5 * step + 1e-12
     assert np.allclose(np.round(xq / step), xq / step)
     assert xq.max() < 50.8 and xq.min() == pytest.approx(-50.8)
@@ -353,6 +368,7 @@ def test_plant_readings_are_quantized(platform):
     for _ in range(500):
         p.step(q)
     sc = DAQParams().channel_scales(platform)
+    print("MEAS lvdtq", np.abs(p.lvdt - p.strokes).max() / lsb(50.8))
     for arr, key in ((p.lvdt, "lvdt"), (p.load_cells, "load_cells"), (p.sensors, "sensors")):
         step = sc[key][:, 0] * 10.0 / 32768
         assert np.allclose(np.round(arr / step), arr / step)
@@ -375,5 +391,6 @@ def test_conversion_delays_shift_the_response_by_whole_samples(platform, which):
         ya.append(a.lvdt.copy())
         yb.append(b.lvdt.copy())
     ya, yb = np.array(ya), np.array(yb)
+    print("MEAS delay", which, np.abs(yb[2:] - ya[:-2]).max(), np.abs(yb[:2]).max())
     assert np.allclose(yb[2:], ya[:-2], atol=1e-12)
     assert np.allclose(yb[:2], 0.0, atol=1e-12)

@@ -42,14 +42,36 @@ def elementary_rotation(rx, ry, rz):
 
 # --- thesis data ---------------------------------------------------------------------------------------------------
 
-def test_sensor_jacobian_matches_figure_4_4(platform):
+def independent_lengths(a, b, u):
+    """Joint lengths |p + R b_i - a_i| computed here (R from the elementary rotations), no marths kinematics."""
+    return np.linalg.norm(np.asarray(u[:3]) + b @ elementary_rotation(*u[3:]).T - a, axis=1)
+
+
+def fd_jacobian_per_deg(a, b):
+    """Central finite differences of independent_lengths at home, rotation columns per degree."""
+    J = np.empty((a.shape[0], 6))
+    for s, h in enumerate([1e-4] * 3 + [1e-6] * 3):
+        e = np.zeros(6)
+        e[s] = h
+        J[:, s] = (independent_lengths(a, b, e) - independent_lengths(a, b, -e)) / (2 * h)
+    return J * np.array([1, 1, 1, DEG, DEG, DEG])
+
+
+def test_preset_sensors_reproduce_figure_4_4_regression_of_the_derivation(platform):
+    """Regression of the derivation, not an independent check of the kinematics: the preset's sensor joints were
+    derived FROM Figure 4.4 (tools/derive_small_lbcb_preset.py: each printed row gives the line's direction and
+    moment). What this checks: the joints stored in the preset, through lengths computed here from first principles
+    and central finite differences (no marths kinematics), give back the printed figure within its printing
+    precision (half a unit of the second decimal, 0.005). Measured 0.0027 (Y1's u_y entry: the derivation normalises
+    the printed [0, 0.96, 0.27], of norm 0.9972). The analytic Jacobian against finite differences is
+    test_analytic_jacobian_vs_central_differences."""
     data = json.loads((resources.files("marths") / "data" / "models" / "jacobian_mc2.json").read_text())
     assert data["rows"] == ["X1", "X2", "Y1", "Z1", "Z2", "Z3"]
     assert data["columns"] == ["UX", "UY", "UZ", "RX", "RY", "RZ"]
     J_thesis = np.array(data["J"])  # mm/mm and mm/deg
     assert list(platform.sensors.names) == data["rows"]
-    J = platform.sensors.jacobian(np.zeros(6)) * np.array([1, 1, 1, DEG, DEG, DEG])
-    assert np.max(np.abs(J - J_thesis)) < 0.02
+    J = fd_jacobian_per_deg(platform.sensors.a, platform.sensors.b)
+    assert np.max(np.abs(J - J_thesis)) < 0.005
     # Sec. 4.2 text: dq_X1 = dq_X2 = -0.95 mm for du_x = 1 mm
     assert J[0, 0] == pytest.approx(-0.95, abs=0.005) and J[1, 0] == pytest.approx(-0.95, abs=0.005)
 
@@ -106,7 +128,8 @@ def test_analytic_jacobian_vs_central_differences(platform, which):
             e = np.zeros(6)
             e[s] = steps[s]
             Jfd[:, s] = (js.lengths(u + e) - js.lengths(u - e)) / (2 * steps[s])
-        assert np.allclose(J, Jfd, rtol=1e-6, atol=1e-7 * np.max(np.abs(J)))
+        # measured 5.4e-9 (actuators), 9.9e-10 (sensors) of max |J|: the differences' round-off
+        assert np.abs(J - Jfd).max() < 2e-8 * np.abs(J).max()
 
 
 # --- forward kinematics ----------------------------------------------------------------------------------------------
@@ -134,11 +157,14 @@ def test_ikt_then_incremental_lfkt_tracks_path(platform):
     assert np.allclose(path[0], 0.0) and np.allclose(path[-1], u_final)
     est = run_lfkt(platform, path, "incremental")
     err = est - path
-    assert np.max(np.abs(err[:, :3])) < 0.01  # mm, every sample
-    assert np.max(np.abs(err[:, 3:])) < 0.001 * DEG  # rad, every sample
-    assert np.max(np.abs(err[-1, :3])) < 0.01 and np.max(np.abs(err[-1, 3:])) < 0.001 * DEG
+    # measured over the path 3.3e-7 mm and 9.8e-8 deg (one Gauss-Newton step per 1 ms sample); 2.0e-13 mm and
+    # 6.2e-14 deg at the end, where the path holds
+    assert np.max(np.abs(err[:, :3])) < 1e-6  # mm, every sample
+    assert np.max(np.abs(err[:, 3:])) < 3e-7 * DEG  # rad, every sample
+    assert np.max(np.abs(err[-1, :3])) < 1e-12 and np.max(np.abs(err[-1, 3:])) < 3e-13 * DEG
 
-    # constant (home) Jacobian: the same path is estimated worse (the map is only linearized at home)
+    # constant (home) Jacobian: the same path is estimated worse (the map is only linearized at home; measured
+    # 0.54 mm)
     err_c = run_lfkt(platform, path, "constant") - path
     assert np.max(np.abs(err_c)) > np.max(np.abs(err))
     assert np.max(np.abs(err_c[:, :3])) > np.max(np.abs(err[:, :3]))
@@ -151,7 +177,7 @@ def test_constant_lfkt_is_home_jacobian_inverse(platform):
     est = run_lfkt(platform, path, "constant")
     for k in (10, 30, len(path) - 1):
         expect = np.linalg.solve(J0, platform.sensors.strokes(path[k]))
-        assert np.allclose(est[k], expect, rtol=1e-9, atol=1e-10)
+        assert np.allclose(est[k], expect, rtol=0, atol=2e-15)  # measured 4.4e-16
 
 
 def test_exact_forward_kinematics_inverts_ikt(platform):
@@ -159,8 +185,8 @@ def test_exact_forward_kinematics_inverts_ikt(platform):
     for js in (platform.actuators, platform.sensors):
         for u in random_poses(rng, 20):
             u_fk = js.forward(js.strokes(u))
-            assert np.max(np.abs(u_fk[:3] - u[:3])) < 1e-9
-            assert np.max(np.abs(u_fk[3:] - u[3:])) < 1e-9
+            assert np.max(np.abs(u_fk[:3] - u[:3])) < 5e-13  # mm, measured 1.2e-13
+            assert np.max(np.abs(u_fk[3:] - u[3:])) < 3e-15  # rad, measured 6.2e-16
 
 
 def test_forward_kinematics_non_square_least_squares(platform):
@@ -174,7 +200,7 @@ def test_forward_kinematics_non_square_least_squares(platform):
         x = np.zeros(6)
         it = kin.forward_kinematics(q, a, b, x, 1e-11, 50, np.empty((12, 6)), np.empty(12))
         assert it > 0
-        assert np.allclose(x, u, atol=1e-9)
+        assert np.allclose(x, u, rtol=0, atol=3e-13)  # measured 5.8e-14
 
 
 # --- forces ----------------------------------------------------------------------------------------------------------
@@ -188,15 +214,16 @@ def test_virtual_work_and_joint_forces(platform):
             du = rng.normal(size=6) * np.array([0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3])
             f = np.empty(6)
             kin.force_map(J, tau, f)
-            assert np.allclose(f, J.T @ tau, rtol=1e-13, atol=0)
+            # measured (relative): f against J^T tau 8.4e-16, the work 1.5e-17, f from tau2 3.5e-16, tau2 1.8e-15
+            assert np.allclose(f, J.T @ tau, rtol=5e-15, atol=0)
             w_cart, w_joint = f @ du, tau @ (J @ du)
-            assert abs(w_cart - w_joint) <= 1e-12 * max(abs(w_joint), np.abs(f).max() * np.abs(du).max())
+            assert abs(w_cart - w_joint) <= 1e-15 * max(abs(w_joint), np.abs(f).max() * np.abs(du).max())
             tau2 = np.empty(js.n)
             assert kin.joint_forces(J, f, tau2)
             f2 = np.empty(6)
             kin.force_map(J, tau2, f2)
-            assert np.allclose(f2, f, rtol=1e-10, atol=1e-12 * np.abs(f).max())
-            assert np.allclose(tau2, tau, rtol=1e-8, atol=1e-10)  # square J: unique
+            assert np.abs(f2 - f).max() < 2e-15 * np.abs(f).max()
+            assert np.abs(tau2 - tau).max() < 1e-14 * np.abs(tau).max()  # square J: unique
 
 
 def test_joint_forces_least_norm_for_redundant_set():
@@ -205,8 +232,8 @@ def test_joint_forces_least_norm_for_redundant_set():
     f = rng.normal(size=6)
     tau = np.empty(9)
     assert kin.joint_forces(J, f, tau)
-    assert np.allclose(J.T @ tau, f, atol=1e-12)
-    assert np.allclose(tau, np.linalg.pinv(J.T) @ f, atol=1e-12)  # minimum-norm solution
+    assert np.allclose(J.T @ tau, f, rtol=0, atol=1e-14)  # measured 1.0e-15
+    assert np.allclose(tau, np.linalg.pinv(J.T) @ f, rtol=0, atol=1e-14)  # minimum-norm solution; measured 1.8e-15
 
 
 def test_solve6_against_numpy():
@@ -216,7 +243,8 @@ def test_solve6_against_numpy():
         rhs = rng.normal(size=6)
         x = np.empty(6)
         assert kin.solve6(M.copy(), rhs.copy(), x)
-        assert np.allclose(x, np.linalg.solve(M, rhs), rtol=1e-10, atol=1e-12)
+        ref = np.linalg.solve(M, rhs)
+        assert np.abs(x - ref).max() < 2e-13 * np.abs(ref).max()  # measured 4.2e-14
     assert not kin.solve6(np.zeros((6, 6)), np.ones(6), np.empty(6))
 
 
@@ -227,14 +255,14 @@ def test_transforms_inverse_and_force_map(platform):
     q = np.empty(6)
     for u in random_poses(rng, 20):
         tr.inverse(u, q)
-        assert np.allclose(q, platform.actuators.strokes(u), rtol=0, atol=1e-12)
+        assert np.allclose(q, platform.actuators.strokes(u), rtol=0, atol=1e-12)  # measured 0 (the same kernel)
     # measured force: f = J_act(y)^T tau at the measured pose (eq. 4.15)
     u = np.array([3.0, -2.0, 1.0, 0.01, -0.02, 0.015])
     tau = rng.normal(size=6)
     for _ in range(5):  # let the estimate converge on the pose
         tr.measure(platform.sensors.strokes(u), tau)
-    assert np.allclose(tr.y, u, atol=1e-10)
-    assert np.allclose(tr.f, platform.actuators.jacobian(u).T @ tau, rtol=1e-9, atol=1e-12)
+    assert np.allclose(tr.y, u, rtol=0, atol=5e-14)  # measured 8.8e-15
+    assert np.allclose(tr.f, platform.actuators.jacobian(u).T @ tau, rtol=1e-14, atol=0)  # measured 1.3e-16
 
 
 # --- errors ----------------------------------------------------------------------------------------------------------

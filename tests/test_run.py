@@ -29,22 +29,57 @@ def elcentro10(tmp_path_factory):
             for m in ("none", "ff", "ff+fb")}
 
 
-def test_chapter7_is_unchanged_by_the_framework(elcentro10):
-    """The redesign into general setups, plants and compensators leaves the Chapter 7 test where it was: NPAE
-    none / ff / ff+fb = 23.20 / 0.58 / 0.58 % (El Centro 10 %, seed 0; measured before the redesign, README), within
-    0.05 points."""
-    npae = {m: r.summary["metrics"]["ux"]["npae_pct"] for m, r in elcentro10.items()}
-    assert npae["none"] == pytest.approx(23.20, abs=0.05)
-    assert npae["ff"] == pytest.approx(0.58, abs=0.05)
-    assert npae["ff+fb"] == pytest.approx(0.58, abs=0.05)
+def test_readme_table_is_what_the_run_gives(elcentro10):
+    """Docs regression, not a truth: the README prints NPAE / NRMSE of this run (El Centro 10 %, seed 0); they must
+    be what the code gives, to their printed 2 decimals. The truths are the tests below."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rows = {name: (float(a), float(b)) for name, a, b in
+            re.findall(r"^\s*(No compensation|Feedforward|Feedforward-Feedback)\s+([\d.]+)\s+([\d.]+)\s", readme,
+                       re.MULTILINE)}
+    assert set(rows) == {"No compensation", "Feedforward", "Feedforward-Feedback"}, rows
+    for name, mode in (("No compensation", "none"), ("Feedforward", "ff"), ("Feedforward-Feedback", "ff+fb")):
+        ux = elcentro10[mode].summary["metrics"]["ux"]
+        assert ux["npae_pct"] == pytest.approx(rows[name][0], abs=0.005 + 1e-9), name
+        assert ux["nrmse_pct"] == pytest.approx(rows[name][1], abs=0.005 + 1e-9), name
+
+
+def test_plant_pose_is_the_thesis_actuator_models_driven_by_the_recorded_commands(elcentro10):
+    """Second method for the loop's plant path: scipy.signal.dlsim of the identified actuator models (5.115)-(5.120),
+    ZOH at 1 ms, driven by the recorded stroke commands, gives the recorded true strokes (the IKT of the recorded
+    plant pose) to round-off (measured 1.9e-13 mm, every mode). The NPAE the run reports differs from that of the
+    noise-free pose by no more than the measurement error (triangle inequality: |max|a| - max|b|| <= max|a - b|);
+    measured 23.20 vs 23.10 % (none), 0.58 vs 0.09 % (ff, ff+fb: the reported figure is mostly the sensor noise,
+    0.57 % of the peak)."""
+    from scipy import signal
+
+    from marths.metrics import npae
+    from marths.plant import load_actuator_models
+
+    platform = build(load_config(None, {})).platform
+    for mode, r in elcentro10.items():
+        q = r.data["actuator_command"]
+        pred = np.empty_like(q)
+        for i, m in enumerate(load_actuator_models()):
+            A, B, C, D = m.discrete(1e-3)
+            _, y, _ = signal.dlsim((A, B[:, None], C[None, :], np.array([[D]]), 1e-3), q[:, i])
+            pred[:, i] = y[:, 0]
+        strokes = platform.actuators.strokes(r.data["plant_pose"])
+        assert np.abs(strokes - pred).max() < 1e-12, mode
+        target, pose, meas = r.data["target"][:, 0], r.data["plant_pose"][:, 0], r.data["measured"][:, 0]
+        noise = 100 * np.abs(meas - pose).max() / np.abs(target).max()
+        assert abs(r.summary["metrics"]["ux"]["npae_pct"] - npae(pose, target)) <= noise + 1e-12, mode
 
 
 def test_ordering_of_tables_7_2_7_3_el_centro_10pct(elcentro10):
     ux = {m: r.summary["metrics"]["ux"] for m, r in elcentro10.items()}
-    assert ux["none"]["npae_pct"] > 15.0      # thesis 27.18 %
-    assert ux["ff"]["npae_pct"] < 8.0         # thesis 5.28 %
-    assert ux["ff+fb"]["npae_pct"] < 8.0      # thesis 5.31 %
-    assert ux["ff"]["nrmse_pct"] < 0.5 * ux["none"]["nrmse_pct"]   # thesis 0.41 vs 1.94 %
+    assert ux["none"]["npae_pct"] > 20.0      # measured 23.20 % (thesis 27.18 %)
+    assert ux["ff"]["npae_pct"] < 1.5         # measured 0.58 % (thesis 5.28 %)
+    assert ux["ff+fb"]["npae_pct"] < 1.5      # measured 0.58 % (thesis 5.31 %)
+    # physical statement: feedforward at least halves the NRMSE (thesis 0.41 vs 1.94 %; measured 0.067 vs 2.69 %)
+    assert ux["ff"]["nrmse_pct"] < 0.5 * ux["none"]["nrmse_pct"]
     for r in elcentro10.values():
         assert not r.aborted and r.summary["steps"] == 53741  # (2688 - 1) * 0.02 s at 1 kHz, + 1
 
@@ -55,10 +90,12 @@ def test_ff_fb_is_stable_on_the_three_records(tmp_path, record, scale):
     r = quick(tmp_path, record={"name": record, "scale": scale})
     assert not r.aborted
     m = r.summary["metrics"]
-    assert m["ux"]["npae_pct"] < 10.0
+    # measured: NPAE 0.30 / 0.28 / 0.23 % (El Centro 20 %, Northridge 10 %, Kobe 10 %); cross-talk peaks 0.052 mm
+    # (u_y) and 0.0138 deg (r_z) on all three: the sensor noise (0.009 mm rms) through the LFKT
+    assert m["ux"]["npae_pct"] < 0.75
     ct = m["crosstalk_peak"]
-    assert max(ct["uy_mm"], ct["uz_mm"]) < 0.3
-    assert max(ct["rx_deg"], ct["ry_deg"], ct["rz_deg"]) < 0.1
+    assert max(ct["uy_mm"], ct["uz_mm"]) < 0.15
+    assert max(ct["rx_deg"], ct["ry_deg"], ct["rz_deg"]) < 0.04
 
 
 def test_hybrid_response_matches_the_reference_structure(elcentro10):
@@ -76,8 +113,10 @@ def test_hybrid_response_matches_the_reference_structure(elcentro10):
                     t_eval=t, rtol=1e-9, atol=1e-9, max_step=1e-3)
     u_ref = sol.y[0]
     u_hyb = r.data["target"][:, 0]
+    # measured: peak +0.71 %, RMS difference 0.23 % of the peak (the tracking error of ff and the sensor noise
+    # enter through the measured force)
     assert np.max(np.abs(u_hyb)) == pytest.approx(np.max(np.abs(u_ref)), rel=0.02)
-    assert np.sqrt(np.mean((u_hyb - u_ref) ** 2)) < 0.03 * np.max(np.abs(u_ref))
+    assert np.sqrt(np.mean((u_hyb - u_ref) ** 2)) < 0.007 * np.max(np.abs(u_ref))
 
 
 def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
@@ -102,7 +141,8 @@ def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
     assert rec["info"]["timing"]["step_us_median"] > 0
     with h5py.File(r.output) as h5:
         assert h5["load_cell"].attrs["unit"] == "kN"
-    assert all(f.exists() for f in r.figures) and len(r.figures) == 2
+    assert all(f.exists() for f in r.figures)
+    assert {f.name for f in r.figures} >= {"elcentro_1940_ns_10pct_ff_fb_ux.png", "elcentro_1940_ns_10pct_ff_fb_ssp.png"}
     # the recorded target is what the substructure integrated: its first sample is the home pose
     assert np.all(rec["data"]["target"][0] == 0)
 
@@ -184,5 +224,7 @@ def test_calibration_file_corrects_the_rig_it_was_measured_on(tmp_path):
     assert calibrated.design["rig_errors"] == raw.design["rig_errors"]  # the file's rig
     meas = lambda r: np.abs(r.data["measured"] - r.data["plant_pose"]).max()  # noqa: E731
     true = lambda r: np.abs(r.data["plant_pose"] - r.data["target"])[:, :3].max()  # noqa: E731
+    # measured: sensor error 0.0017 mm calibrated vs 0.0155 mm raw (ratio 0.11); true tracking 0.0083 vs 0.0086 mm
+    # (ratio 0.97). Physical statement: a double correction would add the ~0.015 mm sensor error to the tracking
     assert meas(calibrated) < 0.3 * meas(raw)
     assert true(calibrated) < 1.2 * true(raw)

@@ -318,9 +318,10 @@ def test_platform_is_cartesian_transforms():
 
 
 def test_kernels_do_not_allocate():
-    """The run-time kernels, called in a compiled loop, allocate nothing (numba's NRT allocation counter)."""
-    nrt = pytest.importorskip("numba.core.runtime._nrt_python")
+    """The run-time kernels, called in a compiled loop, allocate nothing (numba's NRT allocation counter; the module
+    is part of every numba the project accepts, numba>=0.59: imported unconditionally, no skip)."""
     from numba import njit
+    from numba.core.runtime import _nrt_python as nrt
     from numba.core.runtime import rtsys
 
     from marths.setup import actuators as act_mod

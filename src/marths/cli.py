@@ -1,12 +1,24 @@
-"""The ``marths`` command: parses, calls the library, prints. Errors are one line on stderr and a non-zero exit."""
+"""The ``marths`` command: parses, calls the library, prints. One convention for every command (docs/cli.md).
+
+* ``--output DIR`` is always a folder and ``--name STEM`` the file stem; an ``--output`` that ends in the file's
+  suffix (``.h5``, ``.json``) keeps meaning that file. An existing file is never overwritten: the next free numbered
+  name is taken (``<stem>_2``) unless ``--overwrite`` is given. ``--no-figures`` and ``-q`` on every command.
+* ``--json`` prints one object on stdout: ``command``, ``version``, ``output`` (the main file written, or null),
+  ``files`` (every file written, figures included), ``config`` (what was tested), ``timing``, the command's own
+  results, and ``pass`` where the command checks something. Progress and messages go to stderr.
+* Exit status: 0 done; 1 bad input, or a check that failed; 2 a run aborted by an interlock or by the operator.
+  Usage errors are one line with a pointer to ``--help``; a closed pipe ends quietly.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 import time
+from pathlib import Path
 
 from . import __version__
 from .errors import MarthsError
@@ -14,14 +26,17 @@ from .errors import MarthsError
 THESIS_TABLE_7_3 = {"none": (27.18, 1.94), "ff": (5.28, 0.41), "ff+fb": (5.31, 0.41)}  # El Centro 10 %, Table 7.3
 THESIS_TABLE_7_2 = {"none": (27.13, 2.49), "ff": (5.25, 1.00), "ff+fb": (5.23, 1.01)}  # El Centro 3 %, Table 7.2
 STRATEGY = {"none": "No compensation", "ff": "Feedforward", "ff+fb": "Feedforward-Feedback"}
+PRESETS = ("small-lbcb", "full-scale-lbcb", "hexapod")
 
 
+# --------------------------------------------------------------------------------------------------- conventions
 class _Progress:
     """A one-line progress bar on stderr (only when stderr is a terminal, or once at the end otherwise)."""
 
-    def __init__(self, dt: float, enabled: bool = True):
+    def __init__(self, dt: float, enabled: bool = True, what: str = "running"):
         self.dt = dt
         self.enabled = enabled
+        self.what = what
         self.tty = sys.stderr.isatty()
         self.t0 = time.perf_counter()
         self._last = 0.0
@@ -36,12 +51,92 @@ class _Progress:
         self._last = now
         frac = k / n if n else 1.0
         bar = "#" * int(30 * frac)
-        msg = f"\r  running [{bar:<30}] {k * self.dt:7.2f} / {n * self.dt:.2f} s  ({now - self.t0:5.1f} s wall)"
+        msg = (f"\r  {self.what} [{bar:<30}] {k * self.dt:7.2f} / {n * self.dt:.2f} s  "
+               f"({now - self.t0:5.1f} s wall)")
         if self.tty:
             sys.stderr.write(msg + ("\n" if done else ""))
         elif done:
             sys.stderr.write(msg.lstrip("\r") + "\n")
         sys.stderr.flush()
+
+
+def _say(args, text: str) -> None:
+    """A message on stderr unless -q."""
+    if not getattr(args, "quiet", False):
+        sys.stderr.write(text.rstrip("\n") + "\n")
+        sys.stderr.flush()
+
+
+def _notes(args) -> None:
+    """Notes collected by the configuration (old spellings accepted)."""
+    from .config import NOTES
+
+    for n in dict.fromkeys(NOTES):
+        _say(args, f"marths: note: {n}")
+    NOTES.clear()
+
+
+_ANNOUNCED = False
+
+
+def _announce_compile(args) -> None:
+    """Say once that the numerical kernels are compiled on their first use (numba's cache is then empty)."""
+    global _ANNOUNCED
+    if _ANNOUNCED or getattr(args, "quiet", False):
+        return
+    _ANNOUNCED = True
+    cache = Path(__file__).resolve().parent / "platform" / "__pycache__"
+    if not any(cache.glob("kinematics.*.nbi")):
+        _say(args, "marths: compiling the numerical kernels for their first use (about 20 s, once per installation)")
+
+
+def _clean(obj):
+    """JSON-safe: NaN and infinities become null, numpy values plain numbers, paths strings."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _config_summary(cfg: dict | None) -> dict:
+    """What was tested, for every command's JSON: record, scale, setup, plant, specimen, compensation (or the
+    controller), integrator, structure, seed."""
+    if cfg is None:
+        return {}
+    return {"record": cfg["record"]["name"], "scale": cfg["record"]["scale"], "setup": cfg["setup"]["kind"],
+            "plant": cfg["plant"]["model"], "specimen": cfg["specimen"]["model"],
+            "compensation": cfg["compensation"]["mode"], "controller": cfg["compensation"]["controller"],
+            "integrator": cfg["structure"]["integrator"], "structure": cfg["structure"]["model"],
+            "seed": cfg["loop"]["seed"], "dt": cfg["loop"]["dt"]}
+
+
+def _emit(command: str, results: dict, *, output=None, files=(), config=None, timing=None, passed=None) -> None:
+    """Print the one JSON object of a command (module docstring); the command's own keys keep their places."""
+    d = {"command": command, "version": __version__}
+    d.update(results)
+    d.setdefault("output", str(output) if output is not None else None)
+    d["files"] = [str(f) for f in files if f is not None]
+    full = isinstance(config, dict) and isinstance(config.get("record"), dict)
+    d["config"] = _config_summary(config) if full else (config or {})
+    d.setdefault("timing", timing or {})
+    if passed is not None:
+        d["pass"] = bool(passed)
+    sys.stdout.write(json.dumps(_clean(d)) + "\n")
+    sys.stdout.flush()
 
 
 def _overrides(args) -> dict:
@@ -57,6 +152,9 @@ def _overrides(args) -> dict:
     put("compensation", "mode", getattr(args, "compensation", None))
     put("loop", "seed", getattr(args, "seed", None))
     put("output", "dir", getattr(args, "output", None))
+    put("output", "name", getattr(args, "name", None))
+    if getattr(args, "overwrite", False):
+        put("output", "overwrite", True)
     if getattr(args, "no_figures", False):
         put("output", "figures", False)
     if getattr(args, "pace", False):
@@ -65,6 +163,7 @@ def _overrides(args) -> dict:
     put("specimen", "model", getattr(args, "specimen", None))
     put("structure", "integrator", getattr(args, "integrator", None))
     put("compensation", "controller", getattr(args, "controller", None))
+    put("setup", "kind", getattr(args, "setup", None))
     return o
 
 
@@ -73,7 +172,7 @@ def _fmt(x: float, spec: str = ".2f") -> str:
 
 
 def _thesis_reference(summary: dict, config: dict, table=None):
-    """Table 7.2/7.3 of the thesis when the run is that scenario (platform setup, El Centro at 3 or 10 %)."""
+    """Table 7.2/7.3 of the thesis when the run is that scenario (platform setup, all of El Centro at 3 or 10 %)."""
     if (summary.get("setup", {}).get("kind", "platform") != "platform" or summary["record"] != "elcentro_1940_ns"
             or config["record"]["duration"] is not None):
         return None
@@ -91,16 +190,27 @@ def _scale_text(scale) -> str:
     return " + ".join(f"{100 * x:g} %" for x in scale) if isinstance(scale, list) else f"{100 * scale:g} %"
 
 
-def _dof_unit(dofs, name: str) -> str:
-    u = dofs.unit(name)
-    return "deg" if u == "rad" else u
+def _banner(cfg: dict, mode: str | None = None) -> str:
+    rec = cfg["record"]
+    names = rec["name"] if isinstance(rec["name"], str) else " + ".join(rec["name"])
+    ctl = cfg["compensation"]["controller"]
+    comp = f"controller {Path(ctl).name} ({mode or cfg['compensation']['mode']})" if ctl else \
+        f"compensation {mode or cfg['compensation']['mode']}"
+    spec = f", {cfg['specimen']['model']} specimen" if cfg["plant"]["model"] in ("identified", "physical") else ""
+    return (f"marths {__version__}: {names} at {_scale_text(rec['scale'])} of PGA, {comp}, {cfg['setup']['kind']} "
+            f"setup, {cfg['plant']['model']} plant{spec}, {cfg['structure']['model']} structure "
+            f"({cfg['structure']['integrator']})")
 
 
+def _run_timing(result) -> dict:
+    return dict(result.summary["timing"])
+
+
+# -------------------------------------------------------------------------------------------------- run, compare
 def _print_table(result) -> None:
     s = result.summary
     mode = s["compensation"]
     m = s["metrics"]
-    dofs = result.blocks.setup.dofs if result.blocks is not None else None
     active = [k for k in m if k != "crosstalk_peak"]
     print()
     print(f"Tracking of {', '.join(active) or 'no moving DOF'}: {s['record']} at {_scale_text(s['scale'])} of PGA, "
@@ -128,6 +238,8 @@ def _print_table(result) -> None:
     t = s["timing"]
     print(f"  loop step: median {_fmt(t['step_us_median'], '.1f')} us, p99 {_fmt(t['step_us_p99'], '.1f')} us, "
           f"real-time factor {_fmt(t['realtime_factor'], '.1f')}")
+    if "deadline_misses" in t:
+        print(f"  paced against the wall clock: {t['deadline_misses']} deadlines missed")
     if result.aborted:
         print(f"  ABORTED: {result.abort_reason} (the record keeps the {s['steps']} samples taken)")
     if s["output"]:
@@ -136,24 +248,18 @@ def _print_table(result) -> None:
         print(f"  figure: {f}")
 
 
-def _banner(cfg: dict, mode: str | None = None) -> str:
-    rec = cfg["record"]
-    names = rec["name"] if isinstance(rec["name"], str) else " + ".join(rec["name"])
-    return (f"marths {__version__}: {names} at {_scale_text(rec['scale'])} of PGA, compensation "
-            f"{mode or cfg['compensation']['mode']}, {cfg['setup']['kind']} setup, {cfg['plant']['model']} plant\n")
-
-
 def cmd_run(args) -> int:
     from .config import load_config
     from .procedures.hybrid_test import run
 
     cfg = load_config(args.config, _overrides(args))
-    progress = _Progress(cfg["loop"]["dt"], enabled=not args.quiet)
-    if not args.quiet:
-        sys.stderr.write(_banner(cfg))
-    result = run(cfg, progress=progress)
+    _notes(args)
+    _announce_compile(args)
+    _say(args, _banner(cfg))
+    result = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
     if args.json:
-        sys.stdout.write(json.dumps(result.summary) + "\n")
+        _emit("run", dict(result.summary), files=[result.output, *result.figures], config=cfg,
+              timing=_run_timing(result))
     else:
         _print_table(result)
     return 2 if result.aborted else 0
@@ -161,37 +267,43 @@ def cmd_run(args) -> int:
 
 def cmd_compare(args) -> int:
     """Run the three compensation modes of Tables 7.2/7.3 on the same scenario and print the table."""
-    from pathlib import Path
-
     from .config import load_config
     from .procedures.hybrid_test import default_stem, run
     from .report import plot_ssp_comparison
+    from .store.naming import free_path
 
     base = _overrides(args)
+    base.get("output", {}).pop("name", None)
     results = {}
     for mode in ("none", "ff", "ff+fb"):
         o = {sec: dict(v) for sec, v in base.items()}
         o.setdefault("compensation", {})["mode"] = mode
+        if args.name:
+            o.setdefault("output", {})["name"] = f"{args.name}_{mode}"
         cfg = load_config(args.config, o)
-        if not args.quiet:
-            sys.stderr.write(_banner(cfg, mode))
+        _notes(args)
+        _announce_compile(args)
+        _say(args, _banner(cfg, mode))
         results[mode] = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
     first = results["none"]
     active = [k for k in first.summary["metrics"] if k != "crosstalk_peak"]
-    dof = active[0] if active else first.blocks.setup.dofs.names[0]
     dofs = first.blocks.setup.dofs
+    dof = active[0] if active else dofs.names[0]
     fig = None
     if first.config["output"]["figures"] and all(r.summary["steps"] > 1 for r in results.values()):
-        stem = default_stem(first.config, first.summary["record"]).replace("_none", "", 1)
-        fig = plot_ssp_comparison({STRATEGY[m]: r.data for m, r in results.items()},
-                                  Path(first.config["output"]["dir"]) / f"{stem}_ssp_compare.png",
+        stem = args.name or default_stem(first.config, first.summary["record"]).replace("_none", "", 1)
+        path = free_path(Path(first.config["output"]["dir"]) / f"{stem}_ssp_compare.png", args.overwrite)
+        fig = plot_ssp_comparison({STRATEGY[m]: r.data for m, r in results.items()}, path,
                                   f"{first.summary['record']}, {_scale_text(first.summary['scale'])} of PGA", dof,
                                   dofs)
+    aborted = any(r.aborted for r in results.values())
     if args.json:
         out = {m: r.summary for m, r in results.items()}
         out["figure"] = str(fig) if fig else None
-        sys.stdout.write(json.dumps(out) + "\n")
-        return 2 if any(r.aborted for r in results.values()) else 0
+        files = [f for r in results.values() for f in (r.output, *r.figures)] + [fig]
+        _emit("compare", out, output=fig, files=files, config=first.config,
+              timing={m: r.summary["timing"] for m, r in results.items()})
+        return 2 if aborted else 0
     s = first.summary
     ref = _thesis_reference(s, first.config, (THESIS_TABLE_7_3, THESIS_TABLE_7_2))
     print()
@@ -207,13 +319,12 @@ def cmd_compare(args) -> int:
         if dof not in m:
             print(f"  {STRATEGY[mode]:<22} aborted: {r.abort_reason}")
             continue
-        ct = m["crosstalk_peak"]
         by_unit: dict = {}
-        for k, v in ct.items():
+        for k, v in m["crosstalk_peak"].items():
             u = k.rsplit("_", 1)[1]
             by_unit[u] = max(by_unit.get(u, 0.0), v)
         cross = " ".join(f"{v:8.4g} {u}" for u, v in by_unit.items()) or "-"
-        line = (f"  {STRATEGY[mode]:<22} {m[dof]['npae_pct']:9.2f} {m[dof]['nrmse_pct']:10.2f}  {cross:>22}")
+        line = f"  {STRATEGY[mode]:<22} {m[dof]['npae_pct']:9.2f} {m[dof]['nrmse_pct']:10.2f}  {cross:>22}"
         if ref:
             line += f"   {ref[1][mode][0]:.2f} / {ref[1][mode][1]:.2f}"
         if r.aborted:
@@ -224,7 +335,93 @@ def cmd_compare(args) -> int:
             print(f"  record: {r.output}")
     if fig:
         print(f"  figure: {fig}")
-    return 2 if any(r.aborted for r in results.values()) else 0
+    return 2 if aborted else 0
+
+
+# ---------------------------------------------------------------------------------------------------- simulate
+def cmd_simulate(args) -> int:
+    """The numerical model alone under a record: the reference response a hybrid test is compared against."""
+    import numpy as np
+
+    from . import registry
+    from .config import load_config
+    from .procedures.simulate import simulate, write_simulation
+    from .procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model
+    from .records import prepare_components
+    from .store.naming import free_path, output_file, safe
+    from .substructure.models import partition
+
+    if args.integrator == "list":
+        for e in registry.entries("integrator"):
+            print(f"  {e.name:<17} {e.doc}" + ("" if e.origin == "built-in" else f"  [{e.origin}]"))
+        return 0
+    o = _overrides(args)
+    o.pop("output", None)
+    st = o.setdefault("structure", {})
+    for key, val in (("model", args.structure), ("stories", args.stories), ("integrator", args.integrator),
+                     ("rho_inf", args.rho_inf)):
+        if val is not None:
+            st[key] = val
+    if args.dt is not None:
+        o.setdefault("loop", {})["dt"] = args.dt
+    cfg = load_config(args.config, o)
+    _notes(args)
+    _announce_compile(args)
+    dt = cfg["loop"]["dt"]
+    rec = cfg["record"]
+    ag, gms = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
+    sc = cfg["structure"]
+    names = " + ".join(g.name for g in gms)
+    _say(args, f"marths {__version__}: simulate {sc['model']} ({sc['integrator']}) under {names} at "
+               f"{_scale_text(rec['scale'])} of PGA, dt = {1000 * dt:g} ms")
+    if sc["model"] == "opensees":
+        from .substructure.opensees import OpenSeesShearBuilding
+
+        res = OpenSeesShearBuilding.from_config(cfg, dt, hybrid=False).simulate()
+        res["peak_interface_force"] = np.array([sc["k_exp"] * res["peak_displacement"][0]])
+        res["dt"] = dt
+        name, dof = res["integrator"], sc["stories"]
+    else:
+        ref = reference_model(cfg)
+        idx = interface_dofs(cfg)
+        KE, CE, ME = experimental_matrices(cfg, len(idx))
+        part = partition(ref, KE, interface_dofs=idx, c_exp=CE, m_exp=ME)
+        params = integrator_params(cfg)
+        params.setdefault("k_exp", KE)  # the ideal linear experimental part is exactly K^E
+        res = simulate(part, sc["integrator"], ag, dt, record=True,
+                       progress=_Progress(dt, enabled=not args.quiet, what="integrating"), **params)
+        name, dof = sc["integrator"], ref.n_dof
+    files = []
+    path = None
+    if not args.no_record:
+        stem = safe(f"simulate_{'+'.join(g.name for g in gms)}_{sc['model']}_{name}")
+        path = free_path(output_file(args.output, args.name, "marths_output", stem, ".h5"), args.overwrite)
+        write_simulation(path, res, ag, cfg, {"structure": sc["model"], "dof": int(dof)})
+        files.append(path)
+    out = {"integrator": name, "dof": int(dof), "peak_displacement": np.asarray(res["peak_displacement"]).tolist(),
+           "peak_interface_force": np.asarray(res["peak_interface_force"]).tolist(),
+           "step_us_median": float(res["step_us_median"]), "stable": bool(res["stable"])}
+    if args.json:
+        _emit("simulate", out, output=path, files=files, config=cfg,
+              timing={"step_us_median": out["step_us_median"]}, passed=out["stable"])
+        return 0 if out["stable"] else 1
+    print(f"{sc['model']} ({dof} DOF), {names} at {_scale_text(rec['scale'])} of PGA, {name}, dt = {1000 * dt:g} ms")
+    peaks = ", ".join(f"{v:.3f}" for v in out["peak_displacement"][:10])
+    more = " ..." if dof > 10 else ""
+    print(f"  peak displacement per DOF (mm): {peaks}{more}")
+    print(f"  peak interface force (kN): {', '.join(f'{v:.3f}' for v in out['peak_interface_force'])}")
+    print(f"  step: median {out['step_us_median']:.1f} us;  {'stable' if out['stable'] else 'UNSTABLE'}")
+    if path:
+        print(f"  record: {path}")
+    return 0 if out["stable"] else 1
+
+
+# ----------------------------------------------------------------------------------------- kinematics, calibrate
+def _preset(args) -> str:
+    p = args.preset or "small-lbcb"
+    if "_" in p:
+        _say(args, f"marths: note: --preset {p} is spelled {p.replace('_', '-')} now (the old spelling is accepted)")
+    return p.replace("_", "-")
 
 
 def _platform_from_args(args):
@@ -232,7 +429,7 @@ def _platform_from_args(args):
 
     if getattr(args, "geometry", None):
         return load_geometry(args.geometry)
-    return load_preset(args.preset or "small_lbcb")
+    return load_preset(_preset(args))
 
 
 def _parse_pose(text: str):
@@ -254,6 +451,8 @@ def cmd_kinematics(args) -> int:
     """Strokes, Jacobian (rotation columns in mm/deg, as Figure 4.4) and condition number at a pose."""
     import numpy as np
 
+    from .platform.signals import PLATFORM_DOFS
+
     platform = _platform_from_args(args)
     if args.control_point:
         c = _parse_pose(args.control_point + ",0,0,0")[:3] if args.control_point.count(",") == 2 else None
@@ -268,8 +467,11 @@ def cmd_kinematics(args) -> int:
     cond = float(np.linalg.cond(J))
     out_of_range = [n for n, q, (lo, hi) in zip(js.names, strokes, js.stroke_range) if not lo <= q <= hi]
     if args.json:
-        d = {"strokes_mm": strokes.tolist(), "jacobian": J.tolist(), "condition_number": cond}
-        sys.stdout.write(json.dumps(d) + "\n")
+        d = {"strokes_mm": strokes.tolist(), "jacobian": J.tolist(), "condition_number": cond,
+             "joints": list(js.names), "dofs": list(PLATFORM_DOFS.names),
+             "jacobian_units": ["mm/mm"] * 3 + ["mm/deg"] * 3, "out_of_range": out_of_range,
+             "platform": platform.name}
+        _emit("kinematics", d, config={"platform": platform.name, "joints": args.joints})
         return 0
     ud = np.concatenate([u[:3], np.degrees(u[3:])])
     print(f"{platform.name}, {args.joints} at pose ux, uy, uz = {ud[0]:g}, {ud[1]:g}, {ud[2]:g} mm; "
@@ -284,118 +486,74 @@ def cmd_kinematics(args) -> int:
     return 0
 
 
+#: thesis Figures 4.6-4.7: the largest errors after calibration (translation mm, rotation deg)
+CALIBRATION_LIMITS = {"command_error": (0.25, 0.05), "measurement_error": (0.2, 0.03)}
+
+
 def cmd_calibrate(args) -> int:
     """Calibrate the command and the external sensors of the virtual LBCB (thesis Section 4.4)."""
-    from pathlib import Path
-
     from .platform.calibration import GeometricErrors
     from .procedures.calibration import run_calibration
+    from .store.naming import free_path, output_file
 
     errors = GeometricErrors(args.joint_error, args.gain_error, args.error_seed)
-    preset = args.preset or "small_lbcb"
-    output = Path(args.output) if args.output else Path("marths_output") / f"calibration_{preset}.json"
-    if not args.quiet:
-        sys.stderr.write(f"marths {__version__}: calibrating the virtual {preset} (joint errors {errors.joint_mm:g} mm, "
-                         f"sensor gain errors {100 * errors.sensor_gain:g} %, rig seed {errors.seed})\n")
-    res = run_calibration(preset, errors, seed=args.seed, output=output,
+    preset = _preset(args)
+    output = free_path(output_file(args.output, args.name, "marths_output", f"calibration_{preset}", ".json"),
+                       args.overwrite)
+    _announce_compile(args)
+    _say(args, f"marths {__version__}: calibrating the virtual {preset} (joint errors {errors.joint_mm:g} mm, "
+               f"sensor gain errors {100 * errors.sensor_gain:g} %, rig seed {errors.seed})")
+    res = run_calibration(preset.replace("-", "_"), errors, seed=args.seed, output=output,
                           progress=_Progress(1e-3, enabled=not args.quiet))
     s = res.summary
+    ok = all(s[k]["translation_mm"] < lim[0] and s[k]["rotation_deg"] < lim[1]
+             for k, lim in CALIBRATION_LIMITS.items())
     if args.json:
-        sys.stdout.write(json.dumps({k: s[k] for k in ("command_error", "measurement_error", "output")}) + "\n")
-        return 0
+        d = {k: s[k] for k in ("command_error", "measurement_error", "output", "before")}
+        d["limits"] = {k: {"translation_mm": v[0], "rotation_deg": v[1]} for k, v in CALIBRATION_LIMITS.items()}
+        _emit("calibrate", d, files=[s["output"]],
+              config={"preset": preset, "joint_error_mm": errors.joint_mm, "sensor_gain_error": errors.sensor_gain,
+                      "error_seed": errors.seed, "seed": args.seed}, passed=ok)
+        return 0 if ok else 1
     b = s["before"]
     print()
     print(f"Calibration of the virtual {preset} (ramp-hold, two cycles per DOF; max |error| over the holds)")
     print(f"  {'':<22} {'before':>18} {'after':>18}   thesis after (Figs 4.6-4.7)")
-    for key, label, lim in (("command_error", "command", (0.25, 0.05)), ("measurement_error", "measurement", (0.2, 0.03))):
+    for key, label in (("command_error", "command"), ("measurement_error", "measurement")):
+        lim = CALIBRATION_LIMITS[key]
         print(f"  {label + ' translation':<22} {b[key]['translation_mm']:15.3f} mm {s[key]['translation_mm']:15.3f} mm"
               f"   < {lim[0]} mm")
         print(f"  {label + ' rotation':<22} {b[key]['rotation_deg']:14.4f} deg {s[key]['rotation_deg']:14.4f} deg"
               f"   < {lim[1]} deg")
-    print(f"  calibration file: {s['output']}  (use it with [platform] calibration = \"{s['output']}\")")
-    return 0
+    print(f"  {'PASS' if ok else 'FAIL'}: calibration file {s['output']}  (use it with [platform] calibration = "
+          f"\"{s['output']}\")")
+    return 0 if ok else 1
 
 
-def cmd_simulate(args) -> int:
-    """The numerical model alone under a record: the reference response a hybrid test is compared against."""
-    import numpy as np
-
-    from .config import load_config
-    from .procedures.simulate import simulate
-    from . import registry
-    from .procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model
-    from .records import prepare_components
-    from .substructure.models import partition
-
-    if args.integrator == "list":
-        for e in registry.entries("integrator"):
-            print(f"  {e.name:<17} {e.doc}" + ("" if e.origin == "built-in" else f"  [{e.origin}]"))
-        return 0
-    o = _overrides(args)
-    st = o.setdefault("structure", {})
-    for key, val in (("model", args.structure), ("stories", args.stories), ("integrator", args.integrator),
-                     ("rho_inf", args.rho_inf)):
-        if val is not None:
-            st[key] = val
-    if args.dt is not None:
-        o.setdefault("loop", {})["dt"] = args.dt
-    cfg = load_config(args.config, o)
-    dt = cfg["loop"]["dt"]
-    rec = cfg["record"]
-    ag, _ = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
-    sc = cfg["structure"]
-    if sc["model"] == "opensees":
-        from .substructure.opensees import OpenSeesShearBuilding
-
-        res = OpenSeesShearBuilding.from_config(cfg, dt, hybrid=False).simulate()
-        res["peak_interface_force"] = np.array([sc["k_exp"] * res["peak_displacement"][0]])
-        name, dof = res["integrator"], sc["stories"]
-    else:
-        ref = reference_model(cfg)
-        idx = interface_dofs(cfg)
-        KE, CE, ME = experimental_matrices(cfg, len(idx))
-        part = partition(ref, KE, interface_dofs=idx, c_exp=CE, m_exp=ME)
-        params = integrator_params(cfg)
-        params.setdefault("k_exp", KE)  # the ideal linear experimental part is exactly K^E
-        res = simulate(part, sc["integrator"], ag, dt, record=False, **params)
-        name, dof = sc["integrator"], ref.n_dof
-    out = {"integrator": name, "dof": int(dof), "peak_displacement": np.asarray(res["peak_displacement"]).tolist(),
-           "peak_interface_force": np.asarray(res["peak_interface_force"]).tolist(),
-           "step_us_median": float(res["step_us_median"]), "stable": bool(res["stable"])}
-    if args.json:
-        sys.stdout.write(json.dumps(out) + "\n")
-        return 0 if out["stable"] else 2
-    names = rec["name"] if isinstance(rec["name"], str) else " + ".join(rec["name"])
-    print(f"{sc['model']} ({dof} DOF), {names} at {_scale_text(rec['scale'])} of PGA, {name}, dt = {1000 * dt:g} ms")
-    peaks = ", ".join(f"{v:.3f}" for v in out["peak_displacement"][:10])
-    more = " ..." if dof > 10 else ""
-    print(f"  peak displacement per DOF (mm): {peaks}{more}")
-    print(f"  peak interface force (kN): {', '.join(f'{v:.3f}' for v in out['peak_interface_force'])}")
-    print(f"  step: median {out['step_us_median']:.1f} us;  {'stable' if out['stable'] else 'UNSTABLE'}")
-    return 0 if out["stable"] else 2
-
-
+# --------------------------------------------------------------------------------- capacity, plant-check, sysid
 def cmd_capacity(args) -> int:
     """Flow demand against the pump and each servo-valve's capacity (thesis 7.24-7.30) from a recorded run."""
-    from pathlib import Path
-
     from .metrics.capacity import capacity_analysis
     from .report.capacity import plot_capacity
     from .store import read_run
+    from .store.naming import free_path
 
-    try:   # a missing file, another kind of file: one line from read_run (a MarthsError)
-        rec = read_run(args.run)
-    except (OSError, KeyError) as exc:
-        raise MarthsError(f"run file '{args.run}' cannot be read as a marths record ({exc})") from None
+    rec = read_run(args.run)  # a missing file, another kind of file: one line (a MarthsError)
     res = capacity_analysis(rec)
     fig = None
-    if not args.no_figure:
-        fig = plot_capacity(rec["data"], None, args.figure or str(Path(args.run).with_suffix("")) + "_capacity.png",
-                            Path(args.run).stem)
+    if not (args.no_figures or args.no_figure):
+        if args.figure:
+            path = Path(args.figure)
+        else:
+            folder = Path(args.output) if args.output else Path(args.run).parent
+            path = folder / f"{args.name or Path(args.run).stem + '_capacity'}.png"
+        fig = plot_capacity(rec["data"], None, free_path(path, args.overwrite), Path(args.run).stem)
+    ok = not res["exceeds_pump"]
     if args.json:
-        sys.stdout.write(json.dumps({k: res[k] for k in ("peak_total_demand_lpm", "pump_capacity_lpm",
-                                                          "exceeds_pump", "actuators")}) + "\n")
-        return 0
+        _emit("capacity", {k: res[k] for k in ("peak_total_demand_lpm", "pump_capacity_lpm", "exceeds_pump",
+                                                "actuators")},
+              output=fig, files=[fig], config=rec.get("config"), passed=ok)
+        return 0 if ok else 1
     print(f"Flow demand of {args.run}")
     print(f"  total: peak {res['peak_total_demand_lpm']:.2f} lpm against the pump's {res['pump_capacity_lpm']:.2f} lpm"
           f" -> {'EXCEEDS the pump' if res['exceeds_pump'] else 'within the pump'}")
@@ -405,16 +563,23 @@ def cmd_capacity(args) -> int:
               f"{100 * a['saturated_fraction']:9.2f}%")
     if fig:
         print(f"  figure: {fig}")
-    return 0
+    return 0 if ok else 1
 
 
 def cmd_plant_check(args) -> int:
     """Small-signal response of each physical actuator against its identified transfer function (5.115)-(5.120)."""
     from .procedures.plant_check import plant_check
 
+    _announce_compile(args)
+    _say(args, f"marths {__version__}: plant-check ({args.method}): each physical actuator against its identified "
+               "transfer function, 0.1-20 Hz (about half a minute)")
+    t0 = time.perf_counter()
     res = plant_check(method=args.method)
+    wall = time.perf_counter() - t0
     if args.json:
-        sys.stdout.write(json.dumps({"actuators": res["actuators"], "band_hz": res["band_hz"]}) + "\n")
+        _emit("plant-check", {"actuators": res["actuators"], "band_hz": res["band_hz"],
+                              "tolerance": res["tolerance"], "method": res["method"]},
+              config={"plant": "physical", "method": res["method"]}, timing={"wall_s": wall}, passed=res["pass"])
         return 0 if res["pass"] else 1
     tol = res["tolerance"]
     print(f"Physical plant vs identified transfer functions, {res['band_hz'][0]:g}-{res['band_hz'][1]:g} Hz "
@@ -429,22 +594,26 @@ def cmd_plant_check(args) -> int:
 def cmd_identify(args) -> int:
     """Random multi-input test on the virtual LBCB, FRFs, coherence, fitted models (thesis Chapter 5)."""
     from .procedures.identification import DEFAULT_DURATION, identify
+    from .store.naming import free_path, output_file, safe
 
-    o = {}
-    if args.output_dir:
-        o["output"] = {"dir": args.output_dir}
     duration = DEFAULT_DURATION if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         raise MarthsError(f"--duration = {duration:g} s is out of range (0, inf)")
-    if not args.quiet:
-        sys.stderr.write(f"marths {__version__}: identification test on the {args.plant} virtual LBCB "
-                         f"({args.specimen} specimen), {duration:g} s of random excitation"
-                         f"{' (the default)' if args.duration is None else ''}\n")
-    res = identify(o or None, duration, seed=args.seed, output=args.output, plant=args.plant, specimen=args.specimen,
-                   progress=_Progress(1e-3, enabled=not args.quiet))
+    stem = "sysid" + "".join(f"_{v}" for v, d in ((args.plant, "identified"), (args.specimen, "linear")) if v != d)
+    if args.seed:
+        stem += f"_seed{args.seed}"
+    folder = args.output_dir or "marths_output"
+    output = free_path(output_file(args.output, args.name, folder, safe(stem), ".h5"), args.overwrite)
+    _announce_compile(args)
+    _say(args, f"marths {__version__}: identification test on the {args.plant} virtual LBCB ({args.specimen} "
+               f"specimen), {duration:g} s of random excitation{' (the default)' if args.duration is None else ''}")
+    o = {"output": {"dir": str(output.parent), "figures": not args.no_figures}}
+    res = identify(o, duration, seed=args.seed, output=output, plant=args.plant, specimen=args.specimen,
+                   progress=_Progress(1e-3, enabled=not args.quiet), figures=not args.no_figures)
     s = res.summary
     if args.json:
-        sys.stdout.write(json.dumps(s) + "\n")
+        _emit("identify", dict(s), files=[s["output"], *res.figures],
+              config={"plant": args.plant, "specimen": args.specimen, "duration_s": duration, "seed": args.seed})
         return 0
     print()
     print(f"Identification of the {args.plant} virtual LBCB ({args.specimen} specimen)")
@@ -452,23 +621,66 @@ def cmd_identify(args) -> int:
     print(f"  largest condition number of the FRF: {s['condition_number_max']:.2f}")
     print(f"  fitted model vs data: {s['fit']['max_mag_error_db']:.3f} dB, {s['fit']['max_phase_error_deg']:.2f} deg")
     print(f"  file: {s['output']}   (next: marths design {s['output']})")
+    for f in res.figures:
+        print(f"  figure: {f}")
     return 0
 
 
 def cmd_design(args) -> int:
     """Feedforward and LQG designed from identification data (thesis Chapter 6)."""
     from .procedures.design import design_from_sysid
+    from .store.naming import free_path, output_file
 
-    res = design_from_sysid(args.sysid, output=args.output, ltr_q=args.ltr_q)
+    sysid = Path(args.sysid)
+    output = free_path(output_file(args.output, args.name, sysid.parent, f"{sysid.stem}_controller", ".h5"),
+                       args.overwrite)
+    _say(args, f"marths {__version__}: designing the feedforward and the LQG from {sysid} (a few seconds)")
+    t0 = time.perf_counter()
+    res = design_from_sysid(args.sysid, output=output, ltr_q=args.ltr_q, figures=not args.no_figures)
     s = res.summary
+    ok = bool(s["closed_loop_stable"])
     if args.json:
-        sys.stdout.write(json.dumps(s) + "\n")
-        return 0 if s["closed_loop_stable"] else 2
+        _emit("design", dict(s), files=[s["output"], *getattr(res, "figures", [])],
+              config={"sysid": str(sysid), "ltr_q": args.ltr_q}, timing={"wall_s": time.perf_counter() - t0},
+              passed=ok)
+        return 0 if ok else 1
     print(f"Controller designed from {args.sysid}")
-    print(f"  closed loop stable: {'yes' if s['closed_loop_stable'] else 'NO'}")
+    print(f"  closed loop stable: {'yes' if ok else 'NO'}")
     print(f"  feedforward tracking bandwidth: {s['ff_tracking_bandwidth_hz']:.1f} Hz")
     print(f"  file: {s['output']}   (next: marths run --controller {s['output']})")
-    return 0 if s["closed_loop_stable"] else 2
+    for f in getattr(res, "figures", []):
+        print(f"  figure: {f}")
+    return 0 if ok else 1
+
+
+# ---------------------------------------------------------------------------------------- inspect, plot, config
+def cmd_inspect(args) -> int:
+    """What a marths file is: kind, status, configuration, channels, samples, metrics, figures."""
+    from .store.inspect import format_inspect, inspect
+
+    d = inspect(args.file)
+    if args.json:
+        _emit("inspect", d, output=None, config=d.get("config"))
+        return 0
+    print(format_inspect(d))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    """Re-plot a stored record (time histories, SSP, hysteresis, tracking error, FRF)."""
+    from .report.plot import plot_record
+
+    channels = None
+    if args.channels:
+        channels = [c for part in args.channels for c in part.split(",") if c]
+    files = plot_record(args.file, args.kind, channels, args.output, args.name)
+    if args.json:
+        _emit("plot", {"kind": args.kind, "figures": [str(f) for f in files]}, output=files[0] if files else None,
+              files=files)
+        return 0
+    for f in files:
+        print(f"  figure: {f}")
+    return 0
 
 
 def cmd_config(args) -> int:
@@ -478,134 +690,201 @@ def cmd_config(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------------------------- parser
+_ARGV: list = []
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line with a pointer to --help, exit status 1 (bad input)."""
+
+    def error(self, message):
+        prog = self.prog
+        if prog == "marths":  # an unknown option of a command is reported by the top parser: point to the command
+            cmd = next((a for a in _ARGV if not a.startswith("-")), None)
+            if cmd in _COMMANDS:
+                prog = f"marths {cmd}"
+        self.exit(1, f"marths: error: {message} (see '{prog} --help')\n")
+
+
+def _writes(p, what: str, default_dir: str = "marths_output", figures: bool = True, json_help: str | None = None):
+    """The options every command that writes files has."""
+    p.add_argument("--output", metavar="DIR", help=f"folder for {what} (default {default_dir}); a path ending in the "
+                   "file's suffix is that file")
+    p.add_argument("--name", metavar="STEM", help="file stem (default: one that encodes every choice of the test)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing file of the same name (default: "
+                   "the next free numbered name, STEM_2, STEM_3, ...)")
+    if figures:
+        p.add_argument("--no-figures", action="store_true", help="write no PNG figures")
+    p.add_argument("--json", action="store_true", help=json_help or "print one JSON object on stdout (docs/cli.md)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress or messages on stderr")
+
+
+def _scenario(p):
+    p.add_argument("config", nargs="?", help="TOML test description (every key: 'marths config')")
+    p.add_argument("--record", help="built-in record (elcentro_1940_ns, northridge_1994_sylmar_ns, kobe_1995_kjma_ns; "
+                   "aliases elc, nor, kob) or a PEER .AT2 / one-column file")
+    p.add_argument("--scale", type=float, help="factor on the record's accelerations (0.1 = 10 %% of PGA)")
+    p.add_argument("--duration", type=float, help="seconds of the record to run (default: all of it)")
+    p.add_argument("--seed", type=int, help="seed of the plant's sensor noise (default 0)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="marths", description="Multi-axial real-time hybrid simulation (maRTHS) "
-                                "with a virtual LBCB (thesis Chapter 7 test by default).")
+    p = _Parser(prog="marths", description="Real-time hybrid simulation (RTHS, maRTHS) of structures with a "
+                "virtual lab behind every block; the thesis Chapter 7 test by default. docs/cli.md describes the "
+                "conventions every command follows.")
     p.add_argument("--version", action="version", version=f"marths {__version__}")
-    sub = p.add_subparsers(dest="command")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     r = sub.add_parser("run", help="run a hybrid test (default: El Centro 10 %%, ff+fb, virtual LBCB)",
                        description="Run a hybrid test. With no arguments: the thesis Chapter 7 test, El Centro at "
-                       "10 %% of PGA, feedforward-feedback compensation, on the virtual small-scale LBCB.")
-    r.add_argument("config", nargs="?", help="TOML test description (every key: 'marths config')")
-    r.add_argument("--record", help="built-in record (elcentro_1940_ns, northridge_1994_sylmar_ns, kobe_1995_kjma_ns; "
-                   "aliases elc, nor, kob) or a PEER .AT2 / one-column file")
-    r.add_argument("--scale", type=float, help="factor on the record's accelerations (0.1 = 10 %% of PGA)")
+                       "10 %% of PGA, feedforward-feedback compensation, on the virtual small-scale LBCB. A TOML file "
+                       "describes any test (examples/); the flags override it.")
+    _scenario(r)
     r.add_argument("--compensation", help="outer-loop compensation: none, ff, ff+fb (default), lti, or a plug-in")
-    r.add_argument("--duration", type=float, help="seconds of the record to run")
-    r.add_argument("--seed", type=int, help="seed of the plant's sensor noise")
-    r.add_argument("--output", help="folder for the record and the figures (default marths_output)")
-    r.add_argument("--plant", help="plant: identified (default) or physical virtual LBCB, lti, or a plug-in "
-                   "('marths config' lists them)")
-    r.add_argument("--specimen", choices=("linear", "steel-column"), help="specimen (steel-column: physical plant)")
+    r.add_argument("--controller", help="controller file from 'marths design' (compensators designed from data)")
+    r.add_argument("--setup", help="setup: platform (default), actuators, coupler2, planar3, or a plug-in")
+    r.add_argument("--plant", help="plant: identified (default) or physical virtual LBCB, lti, or a plug-in")
+    r.add_argument("--specimen", help="specimen of the virtual LBCB: linear (default) or steel-column (physical "
+                   "plant)")
     r.add_argument("--integrator", help="integration scheme of the numerical substructure (default rk4; "
                    "'marths simulate --integrator list')")
-    r.add_argument("--controller", help="controller file from 'marths design' (compensators designed from data)")
-    r.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     r.add_argument("--pace", action="store_true", help="pace the loop against the wall clock")
-    r.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
-    r.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    _writes(r, "the record and the figures")
     r.set_defaults(func=cmd_run)
 
-    cmp_ = sub.add_parser("compare", help="run none, ff and ff+fb on the same scenario and print Table 7.2/7.3",
-                          description="Run the three compensation modes of thesis Tables 7.2/7.3 on one scenario.")
-    cmp_.add_argument("config", nargs="?", help="TOML test description")
-    for flag, kw in (("--record", {}), ("--scale", {"type": float}), ("--duration", {"type": float}),
-                     ("--seed", {"type": int}), ("--output", {}), ("--plant", {}),
-                     ("--specimen", {"choices": ("linear", "steel-column")})):
-        cmp_.add_argument(flag, **kw)
-    cmp_.add_argument("--json", action="store_true", help="print one JSON object {mode: summary, ...}")
-    cmp_.add_argument("--no-figures", action="store_true")
-    cmp_.add_argument("--quiet", "-q", action="store_true")
+    cmp_ = sub.add_parser("compare", help="run none, ff and ff+fb on the same scenario (Tables 7.2/7.3)",
+                          description="Run the three compensation modes of thesis Tables 7.2/7.3 on one scenario "
+                          "and print their tracking table and the thesis's figures where the scenario is the "
+                          "thesis's.")
+    _scenario(cmp_)
+    cmp_.add_argument("--plant", help="plant (default identified)")
+    cmp_.add_argument("--specimen", help="specimen (default linear)")
+    cmp_.add_argument("--setup", help="setup (default platform)")
+    cmp_.add_argument("--integrator", help="integration scheme (default rk4)")
+    _writes(cmp_, "the three records and the comparison figure", json_help="print one JSON object {mode: summary, "
+            "..., figure, command, version, files, config}")
     cmp_.set_defaults(func=cmd_compare)
 
-    k = sub.add_parser("kinematics", help="strokes, Jacobian and condition number of a platform at a pose",
-                       description="Inverse kinematics and Jacobian (thesis Chapter 4) at a Cartesian pose.")
-    g = k.add_mutually_exclusive_group()
-    g.add_argument("--preset", choices=("small_lbcb", "full_scale_lbcb", "hexapod"), help="platform preset")
-    g.add_argument("--geometry", help="TOML file with a platform geometry")
-    k.add_argument("--joints", choices=("actuators", "sensors"), default="actuators")
-    k.add_argument("--pose", default="0,0,0,0,0,0", help="ux,uy,uz,rx,ry,rz in mm and degrees (default home)")
-    k.add_argument("--control-point", help="dx,dy,dz (mm): control the platform about this point, offset from the "
-                   "preset's motion center in the platform frame (e.g. 0,0,-228.6 for mid-height of the specimen)")
-    k.add_argument("--json", action="store_true")
-    k.set_defaults(func=cmd_kinematics)
+    sm = sub.add_parser("simulate", help="run the numerical model alone under a record (reference response)",
+                        description="Integrate the reference structure under a ground motion with any integrator "
+                        "and write its record.")
+    _scenario(sm)
+    sm.add_argument("--structure", help="sdof, shear-building, matrices, opensees (or a plug-in)")
+    sm.add_argument("--stories", type=int, help="stories of the shear building")
+    sm.add_argument("--integrator", help="scheme name, or 'list' to print them")
+    sm.add_argument("--rho-inf", type=float, help="spectral radius at infinity (kr-alpha, hht, alpha-os)")
+    sm.add_argument("--dt", type=float, help="step, s (default 0.001)")
+    sm.add_argument("--no-record", action="store_true", help="write no record")
+    _writes(sm, "the record", figures=False)
+    sm.set_defaults(func=cmd_simulate)
+
+    idf = sub.add_parser("identify", help="random test on the virtual LBCB, FRFs and fitted models (Chapter 5)",
+                         description="Run the multi-input random test, estimate the MIMO FRF and coherence, fit and "
+                         "realize the Cartesian model, and write the identification file (SYSID.h5) with its "
+                         "figures.")
+    idf.add_argument("--plant", choices=("identified", "physical"), default="identified",
+                     help="virtual LBCB to identify (default identified)")
+    idf.add_argument("--specimen", choices=("linear", "steel-column", "none"), default="linear",
+                     help="specimen on the platform (default linear; none: the bare platform)")
+    idf.add_argument("--duration", type=float, help="seconds of random excitation (default 300)")
+    idf.add_argument("--seed", type=int, default=0, help="seed of the excitation and the noise (default 0)")
+    idf.add_argument("--output-dir", help=argparse.SUPPRESS)
+    _writes(idf, "the identification file and its figures")
+    idf.set_defaults(func=cmd_identify)
+
+    dsg = sub.add_parser("design", help="feedforward and LQG from an identification file (Chapter 6)",
+                         description="Design the inverse-based feedforward and the LQG regulator from SYSID.h5 and "
+                         "write the controller file (default next to it: <sysid>_controller.h5).")
+    dsg.add_argument("sysid", help="file written by 'marths identify'")
+    dsg.add_argument("--ltr-q", type=float, help="loop-transfer-recovery parameter q (6.47)-(6.49)")
+    _writes(dsg, "the controller file and its figures", default_dir="the identification file's folder")
+    dsg.set_defaults(func=cmd_design)
 
     cal = sub.add_parser("calibrate", help="calibrate command and sensors of the virtual LBCB (Section 4.4)",
                          description="Run the ramp-hold calibration of thesis Section 4.4 on a virtual LBCB with "
                          "geometric errors, fit the command and sensor corrections and write the calibration file.")
-    cal.add_argument("--preset", choices=("small_lbcb", "full_scale_lbcb", "hexapod"), help="platform preset")
-    cal.add_argument("--output", help="calibration file (default marths_output/calibration_<preset>.json)")
+    cal.add_argument("--preset", help="platform preset: small-lbcb (default), full-scale-lbcb, hexapod")
     cal.add_argument("--joint-error", type=float, default=0.3, help="std of the rig's joint-position errors, mm "
                      "(default 0.3)")
     cal.add_argument("--gain-error", type=float, default=0.005, help="std of the sensors' relative gain errors "
                      "(default 0.005)")
     cal.add_argument("--error-seed", type=int, default=1, help="seed of the rig's errors (default 1)")
     cal.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
-    cal.add_argument("--json", action="store_true")
-    cal.add_argument("--quiet", "-q", action="store_true")
+    _writes(cal, "the calibration file (default calibration_<preset>.json)", figures=False)
     cal.set_defaults(func=cmd_calibrate)
 
-    sm = sub.add_parser("simulate", help="run the numerical model alone under a record (reference response)",
-                        description="Integrate the reference structure under a ground motion with any integrator.")
-    sm.add_argument("config", nargs="?", help="TOML test description")
-    sm.add_argument("--structure", help="sdof, shear-building, matrices, opensees (or a plug-in)")
-    sm.add_argument("--stories", type=int, help="stories of the shear building")
-    sm.add_argument("--integrator", help="scheme name, or 'list' to print them")
-    sm.add_argument("--rho-inf", type=float, help="spectral radius at infinity (kr-alpha, hht, alpha-os)")
-    sm.add_argument("--record")
-    sm.add_argument("--scale", type=float)
-    sm.add_argument("--duration", type=float)
-    sm.add_argument("--dt", type=float, help="step, s (default 0.001)")
-    sm.add_argument("--json", action="store_true")
-    sm.set_defaults(func=cmd_simulate)
+    k = sub.add_parser("kinematics", help="strokes, Jacobian and condition number of a platform at a pose",
+                       description="Inverse kinematics and Jacobian (thesis Chapter 4) of a platform's actuators or "
+                       "sensors at a Cartesian pose.")
+    g = k.add_mutually_exclusive_group()
+    g.add_argument("--preset", help="platform preset: small-lbcb (default), full-scale-lbcb, hexapod")
+    g.add_argument("--geometry", help="TOML file with a platform geometry")
+    k.add_argument("--joints", choices=("actuators", "sensors"), default="actuators", help="which joints (default "
+                   "actuators)")
+    k.add_argument("--pose", default="0,0,0,0,0,0", help="ux,uy,uz,rx,ry,rz in mm and degrees (default home)")
+    k.add_argument("--control-point", help="dx,dy,dz (mm): control the platform about this point, offset from the "
+                   "preset's motion center in the platform frame (e.g. 0,0,-228.6 for mid-height of the specimen)")
+    k.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    k.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr")
+    k.set_defaults(func=cmd_kinematics)
 
-    cp = sub.add_parser("capacity", help="flow demand vs pump and valve capacity of a recorded run (7.24-7.30)")
-    cp.add_argument("run", help="HDF5 record of a run (best with --plant physical)")
-    cp.add_argument("--json", action="store_true")
-    cp.add_argument("--figure", help="PNG path (default <run>_capacity.png)")
-    cp.add_argument("--no-figure", action="store_true")
+    cp = sub.add_parser("capacity", help="flow demand vs pump and valve capacity of a recorded run (7.24-7.30)",
+                        description="The flow each servo-valve and the pump must deliver for a recorded run (thesis "
+                        "eqs. 7.24-7.30), against their capacities; best on a physical-plant run.")
+    cp.add_argument("run", help="HDF5 record of a run")
+    cp.add_argument("--figure", help=argparse.SUPPRESS)      # the old spelling of --output/--name
+    cp.add_argument("--no-figure", action="store_true", help=argparse.SUPPRESS)
+    _writes(cp, "the figure", default_dir="the record's folder")
     cp.set_defaults(func=cmd_capacity)
 
-    pc = sub.add_parser("plant-check", help="physical plant's actuators vs their identified transfer functions")
+    pc = sub.add_parser("plant-check", help="physical plant's actuators vs their identified transfer functions",
+                        description="Small-signal frequency response of each actuator of the physics-based virtual "
+                        "LBCB against its identified transfer function (5.115)-(5.120); exit 1 when one is out of "
+                        "tolerance.")
     pc.add_argument("--method", choices=("simulation", "linear"), default="simulation",
                     help="simulated small multisines through the nonlinear model (default) or its linearization")
-    pc.add_argument("--json", action="store_true")
+    pc.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    pc.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr")
     pc.set_defaults(func=cmd_plant_check)
 
-    idf = sub.add_parser("identify", help="random test on the virtual LBCB, FRFs and fitted models (Chapter 5)",
-                         description="Run the multi-input random test, estimate the MIMO FRF and coherence, fit and "
-                         "realize the Cartesian model, and write SYSID.h5 with its figures.")
-    idf.add_argument("--plant", choices=("identified", "physical"), default="identified")
-    idf.add_argument("--specimen", choices=("linear", "steel-column"), default="linear")
-    idf.add_argument("--duration", type=float, help="seconds of random excitation (default 300)")
-    idf.add_argument("--seed", type=int, default=0)
-    idf.add_argument("--output", help="SYSID.h5 path (default marths_output/sysid.h5)")
-    idf.add_argument("--output-dir", help=argparse.SUPPRESS)
-    idf.add_argument("--json", action="store_true")
-    idf.add_argument("--quiet", "-q", action="store_true")
-    idf.set_defaults(func=cmd_identify)
+    ins = sub.add_parser("inspect", help="what a marths file is: kind, status, configuration, channels, metrics",
+                         description="Print what a marths file (run record, identification, controller or "
+                         "calibration file) is: kind, status and reason, configuration, channels with their units "
+                         "and columns, samples, metrics, figures.")
+    ins.add_argument("file", help="a file written by marths")
+    ins.add_argument("--json", action="store_true", help="print one JSON object on stdout (docs/cli.md)")
+    ins.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr")
+    ins.set_defaults(func=cmd_inspect)
 
-    dsg = sub.add_parser("design", help="feedforward and LQG from an identification file (Chapter 6)",
-                         description="Design the inverse-based feedforward and the LQG regulator from SYSID.h5.")
-    dsg.add_argument("sysid", help="file written by 'marths identify'")
-    dsg.add_argument("--output", help="CONTROLLER.h5 path (default <sysid>_controller.h5)")
-    dsg.add_argument("--ltr-q", type=float, help="loop-transfer-recovery parameter q (6.47)-(6.49)")
-    dsg.add_argument("--json", action="store_true")
-    dsg.set_defaults(func=cmd_design)
+    pl = sub.add_parser("plot", help="re-plot a stored record (time, ssp, hysteresis, error, frf)",
+                        description="Re-plot any stored run: time histories of chosen channels, synchronization "
+                        "subspace plots, hysteresis of the specimen, tracking error, frequency response.")
+    pl.add_argument("file", help="a run record (or an identification file, --kind frf)")
+    pl.add_argument("--kind", choices=("time", "ssp", "hysteresis", "error", "frf"), default="time",
+                    help="what to plot (default time)")
+    pl.add_argument("--channels", nargs="+", help="channels (or channel:column) for --kind time")
+    _writes(pl, "the figures", default_dir="the record's folder", figures=False)
+    pl.set_defaults(func=cmd_plot)
 
-    c = sub.add_parser("config", help="print every configuration key with its default and allowed range")
+    c = sub.add_parser("config", help="every configuration key with its default and allowed range",
+                       description="Print every configuration key with its default, unit and allowed range, and "
+                       "every registered setup, plant, substructure, compensator and integrator with its options.")
     c.set_defaults(func=cmd_config)
     return p
 
 
+_COMMANDS = ("run", "compare", "simulate", "identify", "design", "calibrate", "kinematics", "capacity",
+             "plant-check", "inspect", "plot", "config")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 0
+    _ARGV[:] = list(sys.argv[1:] if argv is None else argv)
     try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
         return args.func(args)
     except MarthsError as exc:
         sys.stderr.write(f"marths: error: {' '.join(str(exc).split())}\n")
@@ -613,6 +892,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("marths: interrupted\n")
         return 130
+    except BrokenPipeError:  # `marths ... | head`: the reader has gone; end quietly
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        return 0
 
 
 if __name__ == "__main__":

@@ -18,6 +18,9 @@ from .errors import ConfigError
 
 INF = math.inf
 
+#: notes for the user collected while validating (old spellings accepted); the command line prints them
+NOTES: list[str] = []
+
 
 @dataclass(frozen=True)
 class Key:
@@ -155,8 +158,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        lo_open=True),
     },
     "platform": {
-        "preset": Key("str", "small_lbcb", "platform geometry preset",
-                      choices=("small_lbcb", "full_scale_lbcb", "hexapod")),
+        "preset": Key("str", "small-lbcb", "platform geometry preset (old spellings small_lbcb, full_scale_lbcb are "
+                      "accepted)", choices=("small-lbcb", "full-scale-lbcb", "hexapod")),
         "geometry": Key("str", None, "TOML file with a lab's own platform geometry (replaces the preset)",
                         optional=True, path=True),
         "calibration": Key("str", None, "calibration file written by 'marths calibrate' (command and sensor "
@@ -215,8 +218,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "output": {
         "dir": Key("str", "marths_output", "folder for the record (HDF5) and the figures"),
-        "name": Key("str", None, "file stem of the outputs (default: <record>_<scale>pct_<mode>)", optional=True),
-        "figures": Key("bool", True, "write the synchronization subspace plot and the u_x time history (PNG)"),
+        "name": Key("str", None, "file stem of the outputs (default: <record>_<scale>pct_<compensation> and every "
+                    "choice that differs from the default test: setup, plant, specimen, structure, integrator, seed)",
+                    optional=True),
+        "figures": Key("bool", True, "write the figures (PNG): synchronization subspace plot, time history and "
+                       "hysteresis of every DOF the substructure drives"),
+        "overwrite": Key("bool", False, "replace an existing record of the same name (default: the next free "
+                         "numbered name, <stem>_2, <stem>_3, ...)"),
     },
 }
 
@@ -305,6 +313,10 @@ def check_value(key: Key, value: Any, full: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{full} = {value!r} must be a string")
         choices = key.allowed()
+        if choices and value not in choices and value.replace("_", "-") in choices:
+            NOTES.append(f"{full} = '{value}' is spelled '{value.replace('_', '-')}' now (the old spelling is "
+                         "accepted)")
+            value = value.replace("_", "-")
         if choices and value not in choices:
             raise ConfigError(f"{full} = '{value}' is not allowed ({key.range_text()})")
     elif kind == "band":

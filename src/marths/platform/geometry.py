@@ -339,7 +339,9 @@ def stewart_gough(base_radius=500.0, platform_radius=300.0, height=600.0, base_g
 
 
 def load_preset(name: str = "small_lbcb") -> Platform:
-    """A packaged platform by name: ``small_lbcb``, ``full_scale_lbcb`` or ``hexapod``."""
+    """A packaged platform by name: ``small-lbcb``, ``full-scale-lbcb`` or ``hexapod`` (the spellings with
+    underscores, ``small_lbcb``, are the same presets)."""
+    name = str(name).replace("-", "_")
     if name not in PRESETS:
         raise ConfigError(f"platform.preset = '{name}' is unknown (allowed: {', '.join(PRESETS)})")
     if name == "hexapod":

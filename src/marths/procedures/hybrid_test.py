@@ -122,15 +122,44 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
 
 
 def default_stem(cfg: dict, record_name: str, mode: str | None = None, setup_kind: str | None = None) -> str:
-    """<record>_<scale>pct_<mode>[_<setup>], e.g. elcentro_1940_ns_10pct_ff+fb -> file-system-safe."""
-    scale = cfg["record"]["scale"]
-    scale = scale[0] if isinstance(scale, list) else scale
-    pct = f"{100 * scale:g}".replace(".", "p")
-    stem = f"{record_name}_{pct}pct_{mode or cfg['compensation']['mode']}"
-    kind = setup_kind or cfg["setup"]["kind"]
-    if kind != "platform":
-        stem += f"_{kind}"
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", stem.replace("+", "_"))
+    """The default file stem of a run (:func:`marths.store.naming.run_stem`)."""
+    from ..store.naming import run_stem
+
+    return run_stem(cfg, record_name, mode, setup_kind)
+
+
+def describe_test(cfg: dict, blocks: "Blocks", mode: str) -> str:
+    """What a figure's title says of the test: setup, plant, specimen and compensator."""
+    plant = cfg["plant"]["model"]
+    spec = f", {cfg['specimen']['model']} specimen" if plant in ("identified", "physical") else ""
+    ctl = cfg["compensation"].get("controller")
+    comp = f"controller {Path(ctl).name} ({mode})" if ctl else mode
+    return f"{getattr(blocks.setup, 'kind', 'user')} setup, {plant} plant{spec}, {comp}"
+
+
+def _embedded(cfg: dict, compensator) -> dict:
+    """What the record embeds besides the channels: the compensator's LTI description, the controller file."""
+    out = {}
+    lti = getattr(compensator, "lti", None)
+    if callable(lti):
+        try:
+            sys = lti()
+            out["compensator"] = {"arrays": {k: np.asarray(getattr(sys, k), float) for k in "ABCD"},
+                                  "attrs": {"dt": float(sys.dt) if sys.dt not in (None, True) else 0.0,
+                                            "class": type(compensator).__name__,
+                                            "inputs": list(sys.input_labels), "outputs": list(sys.output_labels),
+                                            "description": "discrete state space of the compensator, [r; y] -> u"}}
+        except Exception:  # a compensator whose lti() cannot be formed is recorded without it
+            pass
+    ctl = cfg["compensation"].get("controller")
+    if ctl:
+        from ..store.controller import load_controller
+
+        coef, (A, B, C), meta = load_controller(ctl)
+        out["controller"] = {"arrays": {"ff_coef": coef, "lqg_A": A, "lqg_B": B, "lqg_C": C},
+                             "attrs": {"source": str(ctl), "meta": meta,
+                                       "description": "the controller file used by this run, embedded"}}
+    return out
 
 
 def _plant_info(plant) -> dict:
@@ -191,20 +220,28 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     if write:
         from ..report import plot_ssp, plot_time_history
         from ..store import write_run
+        from ..store.naming import free_stem, safe
 
         out_dir = Path(cfg["output"]["dir"])
+        stem = free_stem(out_dir, safe(stem), ".h5", cfg["output"]["overwrite"])
         info = {"timing": timing, "aborted": res.aborted, "abort_reason": res.abort_reason, "steps": res.steps,
                 "record": blocks.record_name, "design": blocks.design_info,
                 "fk_failures": getattr(blocks.plant, "fk_failures", 0), "marths_version": __version__,
                 "plant": _plant_info(blocks.plant), "setup": setup_info, "blocks": block_info,
                 "active_dofs": active}
-        output = write_run(out_dir / f"{stem}.h5", data, cfg, metrics, info, res.channels)
+        output = write_run(out_dir / f"{stem}.h5", data, cfg, metrics, info, res.channels,
+                           _embedded(cfg, blocks.compensator))
         if cfg["output"]["figures"] and res.steps > 1:
-            label = f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %, {mode}"
+            label = (f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %\n"
+                     f"{describe_test(cfg, blocks, mode)}")
             for i, d in enumerate(active):
                 ssp = f"{stem}_ssp.png" if i == 0 else f"{stem}_ssp_{d}.png"
                 figures.append(plot_ssp(data, out_dir / ssp, f"SSP: {label}", d, dofs))
                 figures.append(plot_time_history(data, out_dir / f"{stem}_{d}.png", f"{d}: {label}", d, dofs))
+                hyst = _hysteresis(data, res.channels, out_dir / f"{stem}_hysteresis_{d}.png",
+                                   f"Hysteresis, {d}: {label}", d)
+                if hyst is not None:
+                    figures.append(hyst)
     summary = {
         "record": blocks.record_name,
         "scale": cfg["record"]["scale"],
@@ -212,7 +249,8 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         "dt": dt,
         "steps": res.steps,
         "metrics": {k: metrics[k] for k in (*active, "crosstalk_peak") if k in metrics},
-        "timing": {k: timing[k] for k in ("step_us_median", "step_us_p99", "realtime_factor")},
+        "timing": {k: timing[k] for k in ("step_us_median", "step_us_p99", "realtime_factor")
+                   + (("deadline_misses",) if cfg["loop"]["pace"] else ())},
         "output": str(output) if output is not None else None,
         "setup": setup_info,
     }
@@ -221,6 +259,15 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
     return RunResult(summary, metrics, data, output, figures, res.aborted, res.abort_reason, cfg, design_info,
                      res.channels, blocks)
+
+
+def _hysteresis(data, channels, path, title, dof):
+    """The specimen's force against its displacement (report.plot), when the run recorded a force."""
+    try:
+        from ..report.plot import plot_hysteresis_run
+    except ImportError:  # pragma: no cover - during the move of the record figures
+        return None
+    return plot_hysteresis_run(data, channels, path, title, dof)
 
 
 def _first(x):

@@ -23,7 +23,7 @@ def model_ground(model) -> int:
     return int(getattr(model if isinstance(model, StructuralModel) else model.numerical, "n_ground", 1))
 
 
-def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, record: bool = True,
+def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, record: bool = True, progress=None,
              **params) -> dict:
     """Integrate ``model`` under the ground acceleration ``ag`` (mm/s^2, one sample per step ``dt``).
 
@@ -37,6 +37,7 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
     dt : step, s
     bound : |u| above this (mm) counts as unstable and stops the run
     record : keep the displacement and velocity histories
+    progress : callable(k, n), called every 1000 steps and at the end
     **params : the scheme's parameters (with a Partition, ``k_exp`` defaults to its K^E)
 
     Returns
@@ -89,8 +90,12 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
         if not (np.all(np.isfinite(u)) and peak_u.max() <= bound):
             stable = False
             break
+        if progress is not None and k % 1000 == 0:
+            progress(k, n)
     else:
         k = n
+    if progress is not None:
+        progress(k, n)
     steps = k + 1 if not stable else n
     out = {
         "integrator": integ.name,
@@ -107,3 +112,35 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
         out["u"] = U
         out["v"] = V
     return out
+
+
+def write_simulation(path, res: dict, ag, cfg: dict, info: dict | None = None):
+    """Write a simulation as a run record (kind ``run``, ``info.procedure = "simulate"``): the ground acceleration
+    and the displacement (and velocity) of every DOF at t_k, k = 0 .. n-1, with names and units."""
+    from ..blocks import Signals
+    from ..loop.hybrid import Channel
+    from ..store import write_run
+
+    ag = np.asarray(ag, float)
+    ag = ag[:, None] if ag.ndim == 1 else ag
+    n = int(res.get("steps", ag.shape[0]))
+    n = min(n, ag.shape[0])
+    units = cfg["record"]["units"]
+    length = units.split("/")[0] if units != "g" else "mm"
+    data = {"time": float(res["dt"]) * np.arange(n), "ground_accel": ag[:n]}
+    channels = {"ground_accel": Channel(Signals(tuple(f"ag_{c}" for c in "xyz"[:ag.shape[1]]), units),
+                                        "ground acceleration at t_k")}
+    u = np.asarray(res["u"])
+    nd = u.shape[1]
+    data["displacement"] = u[:n]
+    channels["displacement"] = Channel(Signals(tuple(f"u{i + 1}" for i in range(nd)), length),
+                                       "displacement of every DOF at t_k (what the scheme sends)")
+    if res.get("v") is not None:
+        data["velocity"] = np.asarray(res["v"])[:n]
+        channels["velocity"] = Channel(Signals(tuple(f"v{i + 1}" for i in range(nd)), f"{length}/s"),
+                                       "velocity of every DOF at t_k")
+    meta = {"procedure": "simulate", "steps": n, "aborted": not res["stable"],
+            "abort_reason": "" if res["stable"] else "the integration became unstable",
+            "integrator": res["integrator"], "timing": {"step_us_median": res["step_us_median"]}, **(info or {})}
+    metrics = {"peak_displacement": np.asarray(res["peak_displacement"]).tolist()}
+    return write_run(path, data, cfg, metrics, meta, channels)

@@ -21,9 +21,11 @@ from .common import KIND_RUN, jsonable, open_h5
 
 
 def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metrics: dict, info: dict,
-              channels: dict | None = None) -> Path:
+              channels: dict | None = None, groups: dict | None = None) -> Path:
     """Write a run: every channel of ``data`` as a dataset with its column names, units and description (from
-    ``channels``: name -> :class:`marths.loop.hybrid.Channel`), the configuration, the metrics and ``info``."""
+    ``channels``: name -> :class:`marths.loop.hybrid.Channel`), the configuration, the metrics and ``info``;
+    ``groups`` ({name: {"arrays": {...}, "attrs": {...}}}) are embedded as HDF5 groups (the compensator's LTI
+    description, the controller file a run used)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     channels = channels or {}
@@ -57,6 +59,12 @@ def write_run(path: str | Path, data: dict[str, np.ndarray], config: dict, metri
                 ds.attrs["description"] = ch.description
             if t is not None and arr.shape[0] == t.shape[0]:
                 ds.dims[0].attach_scale(t)
+        for gname, g in (groups or {}).items():
+            grp = h5.create_group(gname)
+            for k, v in g.get("arrays", {}).items():
+                grp.create_dataset(k, data=np.asarray(v))
+            for k, v in g.get("attrs", {}).items():
+                grp.attrs[k] = v if isinstance(v, (str, int, float)) else json.dumps(v, default=jsonable)
     return path
 
 
@@ -77,8 +85,10 @@ def read_run(path: str | Path) -> dict:
     """Read a run written by :func:`write_run`: {"data": {...}, "channels": {name: {"columns", "units",
     "description"}}, "config", "metrics", "info", "marths_version"}."""
     with open_h5(path, KIND_RUN) as h5:
-        out = {"data": {k: h5[k][()] for k in h5.keys()}, "channels": read_channels(h5),
-               "marths_version": str(h5.attrs["marths_version"])}
+        out = {"data": {k: h5[k][()] for k, v in h5.items() if isinstance(v, h5py.Dataset)},
+               "channels": read_channels(h5), "marths_version": str(h5.attrs["marths_version"]),
+               "embedded": {k: {"arrays": {n: d[()] for n, d in v.items()}, "attrs": dict(v.attrs)}
+                            for k, v in h5.items() if isinstance(v, h5py.Group)}}
         for key in ("config", "metrics", "info"):
             out[key] = json.loads(h5.attrs[key])
     return out
