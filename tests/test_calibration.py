@@ -39,8 +39,8 @@ def test_fit_affine_recovers_a_known_map_exactly():
     X = random_poses(rng, 40)
     A_fit, b_fit = fit_affine(X, X @ A.T + b)
     assert A_fit.shape == (6, 6) and b_fit.shape == (6,)
-    assert np.allclose(A_fit, A, rtol=0, atol=1e-10)
-    assert np.allclose(b_fit, b, rtol=0, atol=1e-11)
+    assert np.allclose(A_fit, A, rtol=0, atol=1e-13)  # measured 2.0e-14
+    assert np.allclose(b_fit, b, rtol=0, atol=5e-15)  # measured 8.9e-16
 
 
 def test_fit_affine_needs_all_six_dofs():
@@ -60,7 +60,7 @@ def test_command_calibration_inverts_the_realized_map():
     A, b = command_calibration(u_cmd, u_cmd @ M.T + m)
     u = random_poses(rng, 10)
     realized = (u @ A.T + b) @ M.T + m          # M (A u + b) + m
-    assert np.allclose(realized, u, rtol=0, atol=1e-10)
+    assert np.allclose(realized, u, rtol=0, atol=1e-13)  # measured 1.6e-14
 
 
 def test_measurement_calibration_is_the_direct_fit():
@@ -68,16 +68,20 @@ def test_measurement_calibration_is_the_direct_fit():
     C, d = random_map(rng)
     y = random_poses(rng, 30)
     C_fit, d_fit = measurement_calibration(y, y @ C.T + d)
-    assert np.allclose(C_fit, C, atol=1e-10) and np.allclose(d_fit, d, atol=1e-11)
+    # measured 3.6e-14 and 3.9e-16
+    assert np.allclose(C_fit, C, rtol=0, atol=2e-13) and np.allclose(d_fit, d, rtol=0, atol=2e-15)
 
 
 def test_reference_instrument_noise_is_bounded():
     rng = np.random.default_rng(7)
     pose = np.tile([1.0, -2.0, 3.0, 0.01, -0.02, 0.03], (20000, 1))
     err = reference_instrument(pose, rng) - pose
+    # the Krypton K600's +-0.02 mm (Section 4.4), uniform: bounded by 0.02, std 0.02 / sqrt(3) = 0.011547 (measured
+    # 0.011508, -0.34 %; the sampling error of the std is 0.18 %), mean 0 (measured -8e-6; its sampling std 2.4e-5)
     assert np.abs(err[:, :3]).max() <= 0.02 and np.abs(err[:, :3]).max() > 0.019
     assert np.abs(err[:, 3:]).max() <= 0.02 / 500 and np.abs(err[:, 3:]).max() > 0.019 / 500
-    assert abs(err.mean()) < 1e-3
+    assert err[:, :3].std() == pytest.approx(0.02 / np.sqrt(3), rel=0.01)
+    assert abs(err.mean()) < 1e-4
 
 
 # --- trajectory ----------------------------------------------------------------------------------------------------
@@ -164,12 +168,13 @@ def test_perturb_platform_moves_joints_by_about_joint_mm():
     delta = np.concatenate([(getattr(true, s).a - getattr(nominal, s).a).ravel() for s in ("actuators", "sensors")] +
                            [(getattr(true, s).b - getattr(nominal, s).b).ravel() for s in ("actuators", "sensors")])
     assert delta.size == 72 and np.all(delta != 0.0)
+    # 72 normal draws of std 0.3 mm: the std's sampling error is 0.025 (measured 0.252, max 0.58)
     assert 0.2 < delta.std() < 0.4 and np.abs(delta).max() < 5 * 0.3
     for s in ("actuators", "sensors"):
         assert getattr(true, s).names == getattr(nominal, s).names
         assert np.array_equal(getattr(true, s).stroke_range, getattr(nominal, s).stroke_range)
     assert true.name == nominal.name
-    assert gains.shape == (6,) and 0 < np.abs(gains - 1).max() < 5 * 0.005
+    assert gains.shape == (6,) and 0 < np.abs(gains - 1).max() < 5 * 0.005   # measured 0.009
     true2, gains2 = perturb_platform(nominal, errors)      # one seed, one rig
     assert np.array_equal(true2.actuators.a, true.actuators.a) and np.array_equal(gains2, gains)
     assert np.array_equal(nominal.actuators.a, load_preset().actuators.a)  # the nominal is untouched
@@ -231,6 +236,9 @@ def calibrated(tmp_path_factory):
 def test_calibration_reaches_the_thesis_accuracy(calibrated):
     s = calibrated.summary
     assert set(s) == {"command_error", "measurement_error", "before", "output"}
+    # the thesis' accuracy (Section 4.4: command 0.25 mm / 0.05 deg, measurement 0.2 mm / 0.03 deg), a physical
+    # statement; measured command 0.028 mm / 0.0033 deg, measurement 0.063 mm / 0.0148 deg (before: 0.130 / 0.076,
+    # 0.083 / 0.038)
     assert s["command_error"]["translation_mm"] < 0.25 and s["command_error"]["rotation_deg"] < 0.05
     assert s["measurement_error"]["translation_mm"] < 0.2 and s["measurement_error"]["rotation_deg"] < 0.03
     for kind in ("command_error", "measurement_error"):
@@ -243,10 +251,10 @@ def test_calibration_reaches_the_thesis_accuracy(calibrated):
 def test_calibration_corrects_the_actuator_static_gains(calibrated):
     """Uncalibrated commands undershoot (DC gains 0.96-1.007); the command map's diagonal makes up for it."""
     A, _ = calibrated.command_map
-    assert np.all(np.diag(A) > 0.99) and np.diag(A).max() > 1.01
+    assert np.all(np.diag(A) > 0.99) and np.diag(A).max() > 1.01   # measured 1.0005 to 1.038
     C, _ = calibrated.measurement_map
     s = np.asarray(DEFAULT_AMPLITUDES)             # compare in units of the amplitudes (mm vs rad)
-    assert np.allclose(C * s / s[:, None], np.eye(6), atol=0.05)
+    assert np.allclose(C * s / s[:, None], np.eye(6), rtol=0, atol=0.03)   # measured 0.0128
 
 
 def test_saved_file_reproduces_the_verification(calibrated):

@@ -22,20 +22,21 @@ def plant():
 @pytest.mark.parametrize("model", load_actuator_models(), ids=lambda m: m.name)
 def test_discretized_actuator_dc_gain_is_b0_over_a0(model):
     A, B, C, D = model.discrete(DT)
-    dc = C @ np.linalg.solve(np.eye(len(B)) - A, B) + D
-    assert dc == pytest.approx(model.num[-1] / model.den[-1], rel=1e-10)
-    assert model.dc_gain == pytest.approx(model.num[-1] / model.den[-1])
+    dc = C @ np.linalg.solve(np.eye(len(B)) - A, B) + D   # the discrete system at z = 1
+    assert dc == pytest.approx(model.num[-1] / model.den[-1], rel=5e-15)   # measured <= 1.0e-15
+    assert model.dc_gain == pytest.approx(dc, rel=5e-15)
 
 
 @pytest.mark.parametrize("model", load_actuator_models(), ids=lambda m: m.name)
 def test_discretized_actuator_matches_continuous_frequency_response(model):
-    """ZOH discretization: G_d(e^{jwT}) = G(jw) * e^{-jwT/2} to O((wT)^2) at low frequency."""
+    """ZOH discretization: G_d(e^{jwT}) = G(jw) * e^{-jwT/2} to O((wT)^2) at low frequency; the leading term is
+    (wT)^2 / 24 = 4.11e-5 at 5 Hz (measured 4.12e-5 for every actuator)."""
     A, B, C, D = model.discrete(DT)
     ss = StateSpace(A, B[:, None], C[None, :], np.array([[D]]), DT)
     f = np.array([0.5, 2.0, 5.0])
     Gd = ss.freqresp(f)[:, 0, 0]
     Gc = model.freqresp(f) * np.exp(-1j * 2 * np.pi * f * DT / 2)
-    assert np.allclose(Gd, Gc, rtol=2e-3)
+    assert np.all(np.abs(Gd - Gc) < 1e-4 * np.abs(Gc))
 
 
 def test_cartesian_plant_dc_is_similarity_transform(plant):
@@ -43,7 +44,7 @@ def test_cartesian_plant_dc_is_similarity_transform(plant):
     J = load_preset().actuators.jacobian(np.zeros(6))
     dc = np.diag([m.dc_gain for m in load_actuator_models()])
     G1 = plant.freqresp([0.0])[0]
-    assert np.allclose(G1.real, np.linalg.inv(J) @ dc @ J, atol=1e-9)
+    assert np.allclose(G1.real, np.linalg.inv(J) @ dc @ J, rtol=0, atol=3e-13)  # measured 6.0e-14
 
 
 def test_polynomial_fit_recovers_a_known_cubic():
@@ -52,21 +53,21 @@ def test_polynomial_fit_recovers_a_known_cubic():
     f = np.linspace(0.1, 20, 150)
     K = design.polynomial_response(coef, f)
     fit = design.fit_polynomial_inverse(K, f, weights=1.0 / (1 + f**2))
-    assert np.allclose(fit, coef, rtol=1e-8, atol=1e-14)
+    assert np.allclose(fit, coef, rtol=5e-14, atol=1e-18)  # measured 8.9e-15 relative
 
 
 def test_feedforward_fit_matches_the_inverse_frequency_response(plant):
     ff = design.design_feedforward(plant, (0.1, 20.0), 200)
     err = np.linalg.norm(ff.fit_frf - ff.inverse_frf, ord=2, axis=(1, 2)) / np.linalg.norm(ff.inverse_frf, ord=2,
                                                                                            axis=(1, 2))
-    assert err.max() < 0.02
+    assert err.max() < 0.02    # measured 0.0123
     assert ff.fit_error == pytest.approx(err.max())
     # the fitted inverse times the plant is close to identity over the band (G K = I, eq. 6.5)
     G = plant.freqresp(ff.f_hz)
     GK = G @ design.polynomial_response(ff.coef, ff.f_hz)
     deg = np.array([1, 1, 1, np.pi / 180, np.pi / 180, np.pi / 180])  # compare with rotations in degrees
     GK_deg = GK / deg[None, :, None] * deg[None, None, :]
-    assert np.abs(GK_deg - np.eye(6)).max() < 0.03
+    assert np.abs(GK_deg - np.eye(6)).max() < 0.03    # measured 0.0175
     # the identified plant is well conditioned: nothing condensed
     assert ff.keep == list(range(6)) and ff.condensed == []
 
@@ -81,8 +82,9 @@ def test_feedforward_of_single_actuator_approaches_the_exact_inverse():
     Kinv = 1.0 / ss.freqresp(f)
     coef = design.fit_polynomial_inverse(Kinv, f, weights=1.0 / np.abs(Kinv[:, 0, 0]) ** 2)[0, 0]
     exact = m.den[::-1] / m.num[-1]  # (a0, a1, a2, 1)/b0
+    # measured: -0.48 %, -0.013 %, (c: +3.4 %), d: +14 %
     assert coef[0] == pytest.approx(exact[0], rel=1e-2)
-    assert coef[1] == pytest.approx(exact[1] + DT * 0.5 * exact[0], rel=0.01)  # ZOH: half a sample of delay
+    assert coef[1] == pytest.approx(exact[1] + DT * 0.5 * exact[0], rel=5e-4)  # ZOH: half a sample of delay
     assert coef[3] == pytest.approx(exact[3], rel=0.3)
 
 
@@ -116,7 +118,7 @@ def test_lqg_closed_loop_obeys_the_separation_principle(lqg):
     F_in, F_out = design.shaping_filters(design.LQGParameters(), 6, 6, DT)
     expected = np.sort_complex(np.concatenate([lqg.regulator_eigenvalues, lqg.estimator_eigenvalues]))
     assert len(eig) == len(expected)
-    assert np.allclose(eig, expected, atol=1e-6)
+    assert np.allclose(eig, expected, rtol=0, atol=3e-8)  # measured 7.8e-9 (eigenvalues of a 78-state loop)
 
 
 def test_lqg_condensed_design_is_stable(plant):
@@ -132,9 +134,10 @@ def test_backward_differences_are_exact_on_their_polynomials():
     d = np.zeros((4, 3))
     hist = np.column_stack([3 * t**2 + t, 2 * t**3 + t**2, t**4 + t**3])
     backward_derivatives(hist, h, d)
-    assert d[1, 0] == pytest.approx(1.0, rel=1e-9)      # d/dt (3t^2 + t) at 0
-    assert d[2, 1] == pytest.approx(2.0, rel=1e-9)      # d2/dt2 (2t^3 + t^2) at 0
-    assert d[3, 2] == pytest.approx(6.0, rel=1e-7)      # d3/dt3 (t^4 + t^3) at 0
+    # measured: exact, 4.4e-16, 9.8e-15 relative (the round-off of dividing by h^3)
+    assert d[1, 0] == pytest.approx(1.0, rel=1e-14)      # d/dt (3t^2 + t) at 0
+    assert d[2, 1] == pytest.approx(2.0, rel=1e-14)      # d2/dt2 (2t^3 + t^2) at 0
+    assert d[3, 2] == pytest.approx(6.0, rel=5e-14)      # d3/dt3 (t^4 + t^3) at 0
 
 
 def test_feedforward_runtime_applies_the_polynomial():
@@ -167,7 +170,7 @@ def test_ff_fb_regulator_output_is_the_state_space_response(lqg):
         comp.step(r, y, u)
         ufb = c.C @ x
         x = c.A @ x + c.B @ (y - r)
-        assert np.allclose(u, r + ufb, rtol=1e-10, atol=1e-12)
+        assert np.abs(u - (r + ufb)).max() < 1e-14 * np.abs(r + ufb).max()  # measured 2.5e-15
 
 
 def test_output_sensitivity_of_a_static_loop_is_closed_form(plant):
@@ -176,7 +179,7 @@ def test_output_sensitivity_of_a_static_loop_is_closed_form(plant):
     ctrl = StateSpace(np.zeros((1, 1)), np.zeros((1, 6)), np.zeros((6, 1)), -k * np.eye(6), DT)
     S = design.output_sensitivity(plant, ctrl, [0.0])[0]
     G0 = plant.freqresp([0.0])[0]
-    assert np.allclose(S, np.linalg.inv(np.eye(6) + k * G0))
+    assert np.allclose(S, np.linalg.inv(np.eye(6) + k * G0), rtol=0, atol=1e-14)  # measured 0
 
 
 def test_thesis_lqg_barely_changes_the_low_frequency_sensitivity(plant, lqg):
@@ -184,6 +187,6 @@ def test_thesis_lqg_barely_changes_the_low_frequency_sensitivity(plant, lqg):
     saw no tracking gain from it either, Table 7.3); a smaller Kalman ratio q makes it act (|S_ux(1 Hz)| < 0.9)."""
     f = [0.5, 1, 2, 5, 10, 20]
     S = np.abs(design.output_sensitivity(plant, lqg.controller, f)[:, 0, 0])
-    assert np.all(np.abs(S - 1) < 0.05)
+    assert np.all(np.abs(S - 1) < 0.05)   # the physical statement; measured 0.015
     strong = design.design_lqg(plant, design.LQGParameters(q=0.01))
-    assert np.abs(design.output_sensitivity(plant, strong.controller, [1.0])[0, 0, 0]) < 0.9
+    assert np.abs(design.output_sensitivity(plant, strong.controller, [1.0])[0, 0, 0]) < 0.9   # measured 0.815

@@ -94,7 +94,7 @@ def test_bouc_wen_against_ode_for_prescribed_displacement(n, beta, gamma):
     ref = bouc_wen_ode(d, dd, t, k, fy, alpha, beta, gamma, n)
     law = BoucWen(k, fy, alpha, beta, gamma, n)
     r, _ = drive(law, d(t))
-    assert np.abs(r[:, 0] - ref).max() < 2e-4 * fy
+    assert np.abs(r[:, 0] - ref).max() < 5e-5 * fy  # measured 1.6e-5 (n = 1), 1.1e-5 (n = 2), 9.1e-6 (n = 1.5)
     assert np.abs(ref).max() > fy  # well into the hysteresis
 
 
@@ -117,7 +117,8 @@ def test_tangent_equals_finite_difference(law, states):
             h = 1e-6
             rp = law.force(d + h)[0][0]
             rm = law.force(d - h)[0][0]
-            assert kt == pytest.approx((rp - rm) / (2 * h), rel=1e-6, abs=1e-8), (law.name, d_c, inc)
+            # measured <= 3.1e-9 relative: the finite difference's round-off (eps |r| / h)
+            assert kt == pytest.approx((rp - rm) / (2 * h), rel=1e-8, abs=1e-9), (law.name, d_c, inc)
         law.force(np.array([d_c]))
 
 
@@ -125,9 +126,10 @@ def test_bouc_wen_k0_and_saturation():
     law = BoucWen(50.0, 100.0, 0.1)  # u_y = 2 mm
     assert law.k0 == pytest.approx([50.0])
     r, k = drive(law, np.linspace(0, 40.0, 4001))
-    # far beyond yield: r -> alpha k d + (1 - alpha) fy, tangent -> alpha k
-    assert r[-1, 0] == pytest.approx(0.1 * 50 * 40 + 0.9 * 100, rel=1e-6)
-    assert k[-1, 0] == pytest.approx(5.0, rel=1e-5)
+    # far beyond yield: r -> alpha k d + (1 - alpha) fy, tangent -> alpha k; at 20 u_y (n = 1, z -> 1 like
+    # exp(-d/u_y)) measured 6.4e-10 and 1.9e-8 from the limits
+    assert r[-1, 0] == pytest.approx(0.1 * 50 * 40 + 0.9 * 100, rel=3e-9)
+    assert k[-1, 0] == pytest.approx(5.0, rel=5e-8)
 
 
 # ----------------------------------------------------------------------------------------------- models
@@ -148,14 +150,15 @@ def test_shear_building_two_story_closed_form():
     model = shear_building(2, m, k, damping="none")
     assert np.array_equal(model.K, [[100.0, -50.0], [-50.0, 50.0]])
     w = 2 * np.pi * model.frequencies()
-    assert w**2 == pytest.approx((k / m) * np.array([(3 - np.sqrt(5)) / 2, (3 + np.sqrt(5)) / 2]), rel=1e-12)
+    assert w**2 == pytest.approx((k / m) * np.array([(3 - np.sqrt(5)) / 2, (3 + np.sqrt(5)) / 2]), rel=1e-14)  # 4e-16
 
 
 def test_shear_building_uniform_n_story_closed_form():
     n, m, k = 6, 0.1, 80.0
     w = 2 * np.pi * shear_building(n, m, k).frequencies()
     j = np.arange(1, n + 1)
-    assert w == pytest.approx(2 * np.sqrt(k / m) * np.sin((2 * j - 1) * np.pi / (2 * (2 * n + 1))), rel=1e-12)
+    # measured 1.6e-15
+    assert w == pytest.approx(2 * np.sqrt(k / m) * np.sin((2 * j - 1) * np.pi / (2 * (2 * n + 1))), rel=1e-14)
 
 
 def test_nonlinear_shear_building_initial_stiffness():
@@ -195,9 +198,9 @@ def test_modal_damping_every_mode():
     zetas = [0.01, 0.02, 0.03, 0.04]
     C = modal_damping(model.M, model.K, zetas)
     w, phi = natural_frequencies(model.M, model.K)
-    assert phi.T @ C @ phi == pytest.approx(np.diag(2 * np.array(zetas) * w), abs=1e-10)
+    assert phi.T @ C @ phi == pytest.approx(np.diag(2 * np.array(zetas) * w), abs=1e-14)  # measured 1.8e-15
     assert modal_zetas(model.M, model.K, shear_building(4, 0.1, 100.0, 0.05, damping="modal").C)[0] == \
-        pytest.approx([0.05] * 4, rel=1e-10)
+        pytest.approx([0.05] * 4, rel=1e-14)  # measured 6.7e-16
 
 
 # ----------------------------------------------------------------------------------------------- files

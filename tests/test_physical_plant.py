@@ -56,15 +56,17 @@ def test_plant_interface_and_rest_state(platform):
     q = np.zeros(6)
     for _ in range(2000):
         p.step(q)
-    assert np.abs(p.pose).max() < 1e-9 and np.abs(p.strokes).max() < 1e-9 and np.abs(p.load_cells).max() < 1e-9
+    # measured after 2 s at rest: pose 3.0e-15 mm, strokes 4.7e-17 mm, load cells 0 (below one LSB)
+    assert np.abs(p.pose).max() < 1e-13 and np.abs(p.strokes).max() < 1e-15 and np.abs(p.load_cells).max() < 1e-12
     ps_psi = p.supply_pressure[0] / PSI
-    print("MEAS rest", np.abs(p.pose).max(), np.abs(p.strokes).max(), np.abs(p.load_cells).max(), ps_psi, np.abs(753.0*p.chamber_pressures[:,0]-452.0*p.chamber_pressures[:,1]).max(), p.flows.sum()/hyd.quiescent_flow_lpm(p.supply_pressure[0])-1 if False else "", p.flows.sum(), p.flows[0])
-    assert 2450.0 < ps_psi <= 2500.0          # within the manifold's regulation band
+    assert 2450.0 < ps_psi <= 2500.0          # within the manifold's regulation band (measured 2495.3 psi)
     pa, pb = p.chamber_pressures.T
-    assert np.allclose(753.0 * pa, 452.0 * pb)  # zero net piston force at rest
-    # the valves' quiescent flow (pilot + null leakage) is what the supply delivers at rest
+    assert np.allclose(753.0 * pa, 452.0 * pb, rtol=1e-13, atol=0)  # zero net piston force; measured 1.9e-16
+    # the valves' quiescent flow (pilot + null leakage) is what the supply delivers at rest (measured: equal to the
+    # last digit, the dynamics keep the null state); one valve's own formula is that of a double-rod actuator, off
+    # by the single rod's valve balance (measured 6.7 %)
     hyd = small_lbcb_hydraulics(platform)
-    assert p.flows.sum() == pytest.approx(hyd.quiescent_flow_lpm(p.supply_pressure[0]), rel=1e-6)
+    assert p.flows.sum() == pytest.approx(hyd.quiescent_flow_lpm(p.supply_pressure[0]), rel=1e-12)
     assert p.flows[0] == pytest.approx(ValveParams().quiescent_flow_lpm(p.supply_pressure[0]), rel=0.1)
 
 
@@ -87,8 +89,9 @@ def test_reset_repeats_and_noise_is_seeded(platform):
         a.step(q)
         first.append(np.concatenate([a.lvdt, a.sensors, a.load_cells]))
     assert np.array_equal(np.array(first), ra)
-    print("MEAS noise", ra[1000:, :6].std(axis=0))
-    assert np.allclose(ra[1000:, :6].std(axis=0), 0.01, rtol=0.15)   # LVDT noise (0.78-1.55 um LSB below it)
+    # LVDT noise (0.78-1.55 um LSB below it): measured within 2.2 % of 0.01 mm; the sampling error of a std from
+    # 2000 samples is 1.6 %
+    assert np.allclose(ra[1000:, :6].std(axis=0), 0.01, rtol=0.06)
 
 
 def test_factory_and_errors(platform):
@@ -108,9 +111,8 @@ def test_sub_step_is_inside_the_rk4_stability_region(platform, specimen):
     stability region (2.78 on the real axis, 2.83 on the imaginary axis)."""
     p = build_physical_plant(platform, specimen, DT, QUIET)
     ev = p.linearize(coulomb=True, spool_amplitude=0.0).eigenvalues()
-    print("MEAS ev", specimen, ev.real.max(), np.abs(ev).max() * p.h)
-    assert np.all(ev.real <= 1e-9)
-    assert np.abs(ev).max() * p.h < 2.0
+    assert np.all(ev.real <= 1e-12)        # measured max real part 1.3e-14 (round-off of the rigid-body zeros)
+    assert np.abs(ev).max() * p.h < 2.0    # measured 1.335 for every specimen
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -131,8 +133,8 @@ def test_plant_check_every_actuator_within_1_5_db_and_10_deg(simulated_frf):
     r = H / G
     mag = np.abs(20 * np.log10(np.abs(r))).max(axis=0)
     ph = np.abs(np.degrees(np.angle(r))).max(axis=0)
-    print("MEAS pc", mag, ph)
     assert f.min() == pytest.approx(0.1) and f.max() == pytest.approx(20.0)
+    # the identification's own criterion (1.5 dB, 10 deg); measured worst 0.82 dB (Y1) and 4.3 deg (X1)
     assert np.all(mag <= TOL_MAG_DB), mag
     assert np.all(ph <= TOL_PHASE_DEG), ph
     # the procedure's linear variant reports every actuator, in the same form
@@ -153,10 +155,9 @@ def test_linearisation_tracks_the_nonlinear_plant(simulated_frf):
         return np.abs(20 * np.log10(np.abs(r))).max(), np.abs(np.degrees(np.angle(r))).max()
 
     mag, ph = worst(p.linearize())
-    assert mag < 0.6 and ph < 7.0
+    assert mag < 0.6 and ph < 7.0          # measured 0.31 dB, 5.1 deg
     mag0, _ = worst(p.linearize(spool_amplitude=0.0))
-    print("MEAS lin", mag, ph, mag0)
-    assert mag0 > 2 * mag
+    assert mag0 > 2 * mag                  # physical statement; measured 1.32 dB, 4.3 times the secant's
 
 
 def test_specimen_drops_uz_by_an_order_of_magnitude_and_adds_coupling():
@@ -164,12 +165,14 @@ def test_specimen_drops_uz_by_an_order_of_magnitude_and_adds_coupling():
     diagonal terms drop a little, and the coupling of u_x with the u_z and theta_y commands appears."""
     e = specimen_effects(f_hz=(0.5, 1.0, 2.0, 5.0))
     uz_b, uz_s = np.array(e["uz_bare"]), np.array(e["uz_specimen"])
-    print("MEAS spec", e)
-    assert np.all(np.abs(uz_b - 1.0) < 0.06)
-    assert np.all(uz_s < 0.15) and np.all(uz_s > 0.05)          # x 1/10 (-20 dB), Figure 5.11
+    assert np.all(np.abs(uz_b - 1.0) < 0.06)                     # measured 1.0003-1.042 (5 Hz)
+    # x 1/10 (-20 dB), Figure 5.11: the thesis' statement, +-3.5 dB; measured 0.0935-0.0952 (-20.6 to -20.8 dB)
+    assert np.all(uz_s < 0.15) and np.all(uz_s > 0.05)
     for dof in ("ux", "uy", "rx", "ry", "rz"):
         d = np.array(e["diagonal_specimen"][dof])
-        assert np.all((d > 0.8) & (d < 1.05)), dof               # "small reductions in magnitude"
+        # "small reductions in magnitude" (the thesis' words); measured 0.857 (rx, 0.5 Hz) to 0.996 (ux, 5 Hz)
+        assert np.all((d > 0.8) & (d < 1.05)), dof
+    # the couplings appear with the specimen (physical statement); measured 4.2x (ux_per_ry, 1 Hz) to 116x
     c = e["coupling"]
     for key in ("ux_per_uz", "ux_per_ry", "uy_per_rx"):
         b, s = np.array(c[key]["bare"]), np.array(c[key]["specimen"])
@@ -188,9 +191,8 @@ def test_uz_drop_in_the_nonlinear_plant(platform):
             p.step(platform.actuators.strokes([0, 0, 0.2 * np.sin(2 * np.pi * tk), 0, 0, 0]))
             uz.append(p.pose[2])
         amp[spec] = np.ptp(uz[1000:]) / 0.4
-    print("MEAS uzdrop", amp)
-    assert amp["none"] == pytest.approx(1.0, abs=0.03)
-    assert 0.06 < amp["linear"] < 0.13
+    assert amp["none"] == pytest.approx(1.0, abs=0.005)   # measured 1.0017
+    assert 0.06 < amp["linear"] < 0.13                   # -20 dB +-3.5 dB as above; measured 0.0925
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -216,19 +218,18 @@ def test_column_hysteresis_is_stable_and_symmetric():
         M[k] = c.moments(P[k])
     cyc = [slice(1000 * k, 1000 * (k + 1)) for k in range(3)]
     peaks = [(F[s, 0].max(), -F[s, 0].min()) for s in cyc]
-    print("MEAS col", peaks, my)
-    assert peaks[1][0] == pytest.approx(peaks[1][1], rel=0.02)                 # symmetric
-    assert peaks[2][0] == pytest.approx(peaks[1][0], rel=0.005)                # stable cycle to cycle
+    # symmetric and stable cycle to cycle: measured equal to 2e-16 relative in cycles 2 and 3 (12.3957 kN)
+    assert peaks[1][0] == pytest.approx(peaks[1][1], rel=1e-12)
+    assert peaks[2][0] == pytest.approx(peaks[1][0], rel=1e-12)
     m = np.abs(M[[1250, 1750], :2])                                             # both ends at +-15 mm
-    assert np.all(m > my) and np.all(m < my + 0.05 * 227.0 * 15.0)             # M_y plus the 3 % hardening
+    # M_y plus the 3 % hardening (physical bounds: 1867 to 2037 kN mm); measured 1913-1914 kN mm
+    assert np.all(m > my) and np.all(m < my + 0.05 * 227.0 * 15.0)
     work = np.sum(0.5 * (F[1:, 0] + F[:-1, 0]) * np.diff(P[:, 0]) + 0.5 * (F[1:, 4] + F[:-1, 4]) * np.diff(P[:, 4]))
-    print("MEAS colm", np.abs(M[[1250, 1750], :2]), my + 0.05 * 227.0 * 15.0, work)
-    assert work > 100.0                                                         # loops dissipate (kN mm)
+    assert work > 300.0                                                         # loops dissipate: measured 605 kN mm
     c.reset()
     P[:, 0] = 4.0 * np.sin(2 * np.pi * t)                                       # well below yield: elastic
     F = c.history(P)
-    print("MEAS colel", np.abs(F[:, 0] - c.force(P[0])[0] - 0.994 * P[:, 0]).max())
-    assert np.abs(F[:, 0] - c.force(P[0])[0] - 0.994 * P[:, 0]).max() < 0.03 * 4.0
+    assert np.abs(F[:, 0] - c.force(P[0])[0] - 0.994 * P[:, 0]).max() < 0.03 * 4.0   # measured 0.076 kN
 
 
 def test_column_axial_force_from_large_lateral_displacement():
@@ -249,25 +250,24 @@ def test_elcentro_10pct_elastic_20pct_yields(runs):
         assert not r["result"].aborted
     ux10 = np.abs(r10["data"]["plant_pose"][:, 0]).max()
     ux20 = np.abs(r20["data"]["plant_pose"][:, 0]).max()
-    print("MEAS elc", ux10, ux20, ColumnParams().yield_displacement, r10["plant"].column_peak_z, r10["plant"].specimen_work, r20["plant"].column_peak_z, r20["plant"].specimen_work)
-    assert 4.0 < ux10 < 6.5 and 8.5 < ux20 < 13.0
-    y = ColumnParams().yield_displacement
+    assert 4.0 < ux10 < 6.5 and 8.5 < ux20 < 13.0   # measured 5.30 and 10.64 mm
+    y = ColumnParams().yield_displacement            # 8.19 mm
     assert ux10 < 0.8 * y < y < ux20
-    # 10 %: hinge states far from saturation, nothing dissipated worth the name
+    # 10 %: hinge states far from saturation, nothing dissipated worth the name (measured z 0.62, 0.11 kN mm)
     assert r10["plant"].column_peak_z < 0.75
-    assert r10["plant"].specimen_work < 1.0
-    # 20 %: the hinges reach the yield moment and the loops dissipate energy
+    assert r10["plant"].specimen_work < 0.3
+    # 20 %: the hinges reach the yield moment and the loops dissipate energy (measured z 0.9956, 46.1 kN mm)
     assert r20["plant"].column_peak_z > 0.98
     assert r20["plant"].specimen_work > 20.0
-    assert r20["plant"].specimen_work > 100 * r10["plant"].specimen_work
+    assert r20["plant"].specimen_work > 100 * r10["plant"].specimen_work   # measured 411x
 
 
 @pytest.mark.parametrize("record", ["northridge_1994_sylmar_ns", "kobe_1995_kjma_ns"])
 def test_northridge_and_kobe_10pct_yield(runs, record):
     r = runs(record, 0.1)
-    print("MEAS nk", record, r["plant"].column_peak_z, r["plant"].specimen_work)
     assert not r["result"].aborted
-    assert r["plant"].column_peak_z > 0.98 and r["plant"].specimen_work > 20.0
+    # measured: z 0.9962 / 0.9998, work 58.5 / 137.5 kN mm (Northridge / Kobe)
+    assert r["plant"].column_peak_z > 0.98 and r["plant"].specimen_work > 25.0
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -300,7 +300,9 @@ def test_capacity_at_20pct_within_pump_at_60pct_exceeds_and_tracking_degrades(ru
     r20, r60 = runs("elcentro_1940_ns", 0.2), runs("elcentro_1940_ns", 0.6)
     assert not r60["result"].aborted
     c20, c60 = capacity_analysis(r20["data"]), capacity_analysis(r60["data"])
-    print("MEAS cap", c20, c60, r20["metrics"]["ux"], r60["metrics"]["ux"])
+    # measured: peak total demand 17.5 lpm (20 %) and 39.2 lpm (60 %) against the pump's 37.85; load flow 13.9 and
+    # 35.6 lpm; X saturated 0 and 0.2 % of the samples; Z1 capacity down to 0 (locked); P_S 2479 and 2451 psi;
+    # NPAE 7.23 and 19.8 %
     assert not c20["exceeds_pump"] and c20["peak_total_demand_lpm"] < 0.6 * c20["pump_capacity_lpm"]
     assert c60["exceeds_pump"] and c60["peak_total_demand_lpm"] > c20["pump_capacity_lpm"]
     assert c60["peak_load_flow_demand_lpm"] > 2 * c20["peak_load_flow_demand_lpm"]
@@ -339,7 +341,7 @@ def test_supply_sags_when_demand_exceeds_pump_and_tracking_degrades(platform):
         out[dyn] = (np.ptp(y, axis=0) / (2 * amp), np.min(ps) / PSI, p.valve_saturation)
     ratio_sag, ps_min, sat = out[True]
     ratio_ideal, ps_ideal, sat_ideal = out[False]
-    print("MEAS sag", out)
+    # measured: P_S down to 1285 psi; X strokes 0.970 / 0.958 of the command against 1.020 / 1.018 ideal
     assert ps_ideal == pytest.approx(2500.0) and ps_min < 1800.0
     assert np.all(ratio_sag[:2] < ratio_ideal[:2] - 0.03)
     assert np.all(sat[:2] > sat_ideal[:2])
@@ -356,8 +358,7 @@ def test_converters_quantize_to_one_lsb_and_clip():
     step = lsb(50.8)
     assert step == pytest.approx(101.6 / 65536)
     inside = np.abs(x) < 50.8 - step
-    print("MEAS q", np.abs(xq[inside] - x[inside]).max() / step)
-    assert np.abs(xq[inside] - x[inside]).max() <= 0.5 * step + 1e-12
+    assert np.abs(xq[inside] - x[inside]).max() <= 0.5 * step + 1e-12   # closed form; measured 0.4992 LSB
     assert np.allclose(np.round(xq / step), xq / step)
     assert xq.max() < 50.8 and xq.min() == pytest.approx(-50.8)
 
@@ -368,7 +369,6 @@ def test_plant_readings_are_quantized(platform):
     for _ in range(500):
         p.step(q)
     sc = DAQParams().channel_scales(platform)
-    print("MEAS lvdtq", np.abs(p.lvdt - p.strokes).max() / lsb(50.8))
     for arr, key in ((p.lvdt, "lvdt"), (p.load_cells, "load_cells"), (p.sensors, "sensors")):
         step = sc[key][:, 0] * 10.0 / 32768
         assert np.allclose(np.round(arr / step), arr / step)
@@ -391,6 +391,51 @@ def test_conversion_delays_shift_the_response_by_whole_samples(platform, which):
         ya.append(a.lvdt.copy())
         yb.append(b.lvdt.copy())
     ya, yb = np.array(ya), np.array(yb)
-    print("MEAS delay", which, np.abs(yb[2:] - ya[:-2]).max(), np.abs(yb[:2]).max())
     assert np.allclose(yb[2:], ya[:-2], atol=1e-12)
     assert np.allclose(yb[:2], 0.0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# The fitted hydraulics: FITTED is the output of fit_actuator_parameters
+# --------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def refit():
+    """fit_actuator_parameters() with the arguments FITTED was produced with -- its defaults, which are what
+    hydraulics.FITTED's comment and docs/plant.md ("The fit") describe: simulated best linear approximation, 0.1 mm
+    rms, 40 lines, four phase draws, 0.1-20 Hz, rod specimen attached, three iterations -- started from the generic
+    unfitted gains and delays (so that the fit is not started at its own answer; from FITTED it lands on the same
+    values to 1e-9). The full call, not a cheaper one: about 16 s."""
+    from marths.plant.physical import PhysicalParams
+    from marths.procedures.plant_check import fit_actuator_parameters
+
+    return fit_actuator_parameters(params=PhysicalParams(small_lbcb_hydraulics(fitted=False)))
+
+
+@pytest.mark.xfail(strict=True, reason="hydraulics.FITTED is not what fit_actuator_parameters() gives: K_p 0.05-0.38 % "
+                   "higher (X1 0.15852 vs 0.1580, Y1 0.19093 vs 0.1902, Z3 0.20209 vs 0.2014), and Z2's drive delay "
+                   "2.45 ms vs 2.35 ms (one 0.1 ms sub-step); also at commit 57863ef, which introduced FITTED")
+def test_fit_reproduces_fitted_to_its_printed_digits(refit):
+    """FITTED prints K_p to 4 decimals and T_d in whole 0.1 ms sub-steps: the refit must round to them."""
+    from marths.plant.hydraulics import FITTED
+
+    assert refit["success"]
+    for name, v in FITTED.items():
+        got = refit["actuators"][name]
+        assert got["kp_per_mm"] == pytest.approx(v["kp_per_mm"], abs=5e-5), name
+        assert got["drive_delay_s"] == pytest.approx(v["drive_delay_s"], abs=1e-9), name
+
+
+def test_fit_lands_near_fitted_and_meets_the_identification_tolerance(refit):
+    """What the refit does reproduce (measured): K_p within 0.38 % of FITTED (X1 +0.33 %, X2 +0.15 %, Y1 +0.38 %,
+    Z1 +0.05 %, Z2 +0.15 %, Z3 +0.34 %), every delay equal but Z2's (one sub-step longer); its simulated response
+    within the identification's tolerance, 1.5 dB and 10 deg (measured worst 0.77 dB, Y1; 4.4 deg, X1)."""
+    from marths.plant.hydraulics import FITTED
+
+    assert refit["success"] and refit["band_hz"] == [0.1, 20.0] and refit["method"] == "simulation"
+    for name, v in FITTED.items():
+        got = refit["actuators"][name]
+        assert got["kp_per_mm"] == pytest.approx(v["kp_per_mm"], rel=0.01), name
+        assert abs(got["drive_delay_s"] - v["drive_delay_s"]) <= 1e-4 + 1e-12, name
+        assert got["max_mag_error_db"] < TOL_MAG_DB and got["max_phase_error_deg"] < TOL_PHASE_DEG, name

@@ -38,9 +38,10 @@ def test_held_command_settles_at_the_actuator_dc_gains(platform):
     for _ in range(3000):
         plant.step(q_cmd)
     dc = np.array([m.dc_gain for m in load_actuator_models()])
-    assert np.allclose(plant.strokes, dc * q_cmd, rtol=1e-8, atol=1e-10)
-    assert np.allclose(plant.lvdt, plant.strokes)  # noise-free LVDTs read the strokes
-    assert np.allclose(platform.actuators.strokes(plant.pose), plant.strokes, atol=1e-9)
+    # measured after 3 s: 4.9e-15 mm from b0/a0 q; the pose's IKT 8.5e-14 mm from the strokes
+    assert np.allclose(plant.strokes, dc * q_cmd, rtol=0, atol=2e-14)
+    assert np.array_equal(plant.lvdt, plant.strokes)  # noise-free LVDTs read the strokes
+    assert np.allclose(platform.actuators.strokes(plant.pose), plant.strokes, rtol=0, atol=5e-13)
 
 
 def test_measurement_chain_recovers_pose_and_force(platform):
@@ -58,8 +59,9 @@ def test_measurement_chain_recovers_pose_and_force(platform):
         tr.measure(plant.sensors, plant.load_cells)
         worst_pose = max(worst_pose, np.abs(tr.y - plant.pose).max())
         worst_force = max(worst_force, np.abs(tr.f - plant.K @ plant.pose).max())
-    assert worst_pose < 1e-4  # one Gauss-Newton step per sample: second order in the step, ~(0.04 mm)^2 / 75 mm
-    assert worst_force < 1e-6 * np.abs(plant.K).max()
+    # one Gauss-Newton step per sample: second order in the step, ~(0.04 mm)^2 / 75 mm; measured 1.5e-5 mm
+    assert worst_pose < 5e-5
+    assert worst_force < 3e-9 * np.abs(plant.K).max()  # measured 9.7e-10 of max |K| (7.3e-5 kN)
 
 
 def test_noise_is_seeded_and_has_the_configured_level(platform):
@@ -75,6 +77,8 @@ def test_noise_is_seeded_and_has_the_configured_level(platform):
     assert np.array_equal(ra, rb)
     assert not np.allclose(ra, rc)
     std = ra.std(axis=0)
+    # the sampling error of a std from 5000 samples is 1 %: 5 % is five of them; measured 1.7 % (LVDT), 1.0 %
+    # (sensors), 2.5 % (load cells)
     assert np.allclose(std[:6], 0.01, rtol=0.05)
     assert np.allclose(std[6:12], 0.02, rtol=0.05)
     assert np.allclose(std[12:], 0.003, rtol=0.05)

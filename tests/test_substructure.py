@@ -51,7 +51,7 @@ def test_rk4_lti_propagators_equal_generic_rk4(dt):
             x, p = rng.normal(size=A_.shape[0]), rng.normal(size=2)
             ref = rk4_step(lambda t, z: A_ @ z + B_ @ p, 0.3, x, dt)
             got = Phi @ x + Gamma @ p
-            assert np.allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+            assert np.abs(got - ref).max() < 5e-15 * np.abs(ref).max()  # measured <= 1.3e-15 relative
 
 
 def test_rk4_step_is_fourth_order_on_nonautonomous_ode():
@@ -62,7 +62,7 @@ def test_rk4_step_is_fourth_order_on_nonautonomous_ode():
         for i in range(n):
             x = rk4_step(lambda t, z: np.cos(t) * z, i * dt, x, dt)
         errs.append(abs(x[0] - np.exp(np.sin(1.0))))
-    assert 3.7 < np.log2(errs[0] / errs[1]) < 4.3
+    assert abs(np.log2(errs[0] / errs[1]) - 4) < 0.05  # measured 4.0026
 
 
 def free_vibration(params, dt, T=2.0, u0=1.0):
@@ -89,9 +89,10 @@ def free_vibration(params, dt, T=2.0, u0=1.0):
 def test_rk4_free_vibration_closed_form_and_order(params, tol):
     e1, e2, e4 = (free_vibration(params, dt) for dt in (1e-3, 2e-3, 4e-3))
     if tol is not None:
-        assert e1 < tol
-    assert 3.7 < np.log2(e2 / e1) < 4.3
-    assert 3.7 < np.log2(e4 / e2) < 4.3
+        assert e1 < tol  # measured 5.6e-10 (Chapter 7 SDOF, 1 ms)
+    # measured slopes 4.0007, 4.0012 (Chapter 7) and 3.9997, 3.9917 (w = 103 rad/s)
+    assert abs(np.log2(e2 / e1) - 4) < 0.05
+    assert abs(np.log2(e4 / e2) - 4) < 0.05
 
 
 def test_static_response_to_constant_force_and_ground_acceleration():
@@ -105,8 +106,9 @@ def test_static_response_to_constant_force_and_ground_acceleration():
         f[1:] = 7.0  # the other Cartesian forces must be ignored
         for _ in range(int(30.0 / dt)):
             sub.step(ag_, ag_, f)
-        assert sub.state[0] == pytest.approx(u_static, rel=1e-6)
-        assert abs(sub.state[1]) < 1e-6 * abs(u_static) * p.omega_n
+        # measured after 30 s (60 periods at 5 % damping): 5.0e-9 relative, velocity 3.2e-9 u_static omega_n
+        assert sub.state[0] == pytest.approx(u_static, rel=2e-8)
+        assert abs(sub.state[1]) < 1e-8 * abs(u_static) * p.omega_n
 
 
 def test_target_vector_and_reset():

@@ -737,7 +737,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a hybrid test (default: El Centro 10 %%, ff+fb, virtual LBCB)",
                        description="Run a hybrid test. With no arguments: the thesis Chapter 7 test, El Centro at "
-                       "10 %% of PGA, feedforward-feedback compensation, on the virtual small-scale LBCB. A TOML file "
+                       "10 % of PGA, feedforward-feedback compensation, on the virtual small-scale LBCB. A TOML file "
                        "describes any test (examples/); the flags override it.")
     _scenario(r)
     r.add_argument("--compensation", help="outer-loop compensation: none, ff, ff+fb (default), lti, or a plug-in")

@@ -1,0 +1,211 @@
+"""One command line (issue 10): every command of the README exactly as written, names that never collide, one JSON
+convention checked against the shipped JSON Schemas, exit codes, usage errors, closed pipes, inspect and plot."""
+
+import hashlib
+import json
+import re
+import shlex
+import subprocess
+import sys
+from importlib import resources
+from pathlib import Path
+
+import h5py
+import jsonschema
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"<!-- readme-commands -->\s*```bash\n(.*?)```\s*<!-- /readme-commands -->", text, re.S)
+    assert block, "README.md: the block of commands between <!-- readme-commands --> markers is missing"
+    return [line.strip() for line in block.group(1).splitlines() if line.strip()]
+
+
+def marths(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+
+
+def schema(command: str) -> dict:
+    return json.loads((resources.files("marths") / "schemas" / f"{command}.json").read_text())
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def readme_folder(tmp_path_factory):
+    """Every command of the README's list, exactly as written, in order, in one fresh folder (about 75 s)."""
+    cwd = tmp_path_factory.mktemp("readme")
+    done = []
+    first = None
+    for line in readme_commands():
+        argv = shlex.split(line)
+        assert argv[0] == "marths", line
+        p = marths(*argv[1:], cwd=cwd)
+        assert p.returncode == 0, f"{line}: exit {p.returncode}\n{p.stderr[-2000:]}"
+        assert "Traceback" not in p.stderr, line
+        done.append(line)
+        if first is None and argv[1:] == ["run"]:
+            first = sha(cwd / "marths_output" / "elcentro_1940_ns_10pct_ff_fb.h5")
+    return cwd, first
+
+
+def test_every_readme_command_runs_as_written(readme_folder):
+    cwd, _ = readme_folder
+    out = cwd / "marths_output"
+    for name in ("sysid.h5", "sysid_controller.h5", "calibration_small-lbcb.json",
+                 "simulate_elcentro_1940_ns_sdof_rk4.h5", "elcentro_1940_ns_10pct_ssp_compare.png",
+                 "elcentro_1940_ns_10pct_ff_fb_physical_steel-column_capacity.png"):
+        assert (out / name).exists(), name
+
+
+def test_three_runs_leave_three_records_and_a_repeat_overwrites_nothing(readme_folder):
+    """run, run --plant physical --specimen steel-column, run --controller: three records; the repeated run (after
+    compare took _2) is _3 and the first is byte-identical to what it was."""
+    cwd, first = readme_folder
+    out = cwd / "marths_output"
+    for name in ("elcentro_1940_ns_10pct_ff_fb.h5", "elcentro_1940_ns_10pct_ff_fb_physical_steel-column.h5",
+                 "elcentro_1940_ns_10pct_ctl-sysid_controller.h5", "elcentro_1940_ns_10pct_ff_fb_3.h5"):
+        assert (out / name).exists(), name
+    assert sha(out / "elcentro_1940_ns_10pct_ff_fb.h5") == first
+
+
+def test_inspect_names_the_kind_and_status_of_each_of_the_four_kinds(readme_folder):
+    cwd, _ = readme_folder
+    out = cwd / "marths_output"
+    expect = {"elcentro_1940_ns_10pct_ff_fb.h5": ("run", "completed"), "sysid.h5": ("sysid", None),
+              "sysid_controller.h5": ("controller", None), "calibration_small-lbcb.json": ("calibration", None)}
+    for name, (kind, status) in expect.items():
+        p = marths("inspect", str(out / name), "--json", cwd=cwd)
+        assert p.returncode == 0, p.stderr
+        d = json.loads(p.stdout)
+        jsonschema.validate(d, schema("inspect"))
+        assert (d["kind"], d["status"]) == (kind, status)
+        text = marths("inspect", str(out / name), cwd=cwd).stdout
+        assert kind in text.splitlines()[0]
+
+
+def test_inspect_of_what_is_not_a_marths_file_is_one_line_and_exit_1(tmp_path):
+    (tmp_path / "empty.h5").write_bytes(b"")
+    (tmp_path / "notes.txt").write_text("a text file\n")
+    with h5py.File(tmp_path / "foreign.h5", "w") as h5:
+        h5["x"] = [1.0, 2.0]
+    for name in ("empty.h5", "notes.txt", "foreign.h5", "missing.h5"):
+        p = marths("inspect", name, cwd=tmp_path)
+        assert p.returncode == 1 and p.stderr.count("\n") == 1 and name in p.stderr, (name, p.stderr)
+        assert "Traceback" not in p.stderr
+
+
+def test_plot_hysteresis_of_the_steel_column_run(readme_folder):
+    cwd, _ = readme_folder
+    out = cwd / "marths_output"
+    pngs = list(out.glob("elcentro_1940_ns_10pct_ff_fb_physical_steel-column_hysteresis_ux*.png"))
+    assert len(pngs) == 2  # the run's own and the one `marths plot` made beside it (never overwritten)
+    p = marths("plot", str(out / "elcentro_1940_ns_10pct_ff_fb_physical_steel-column.h5"), "--kind", "hysteresis",
+               "--json", cwd=cwd)
+    d = json.loads(p.stdout)
+    jsonschema.validate(d, schema("plot"))
+    assert d["figures"] and all(Path(f).exists() for f in d["figures"]) and d["figures"][0].endswith("_3.png")
+
+
+# ------------------------------------------------------------------------------------------------ the JSON of every
+def check(command, args, cwd, rc=0):
+    p = marths(command, *args, "--json", cwd=cwd)
+    assert p.returncode == rc, p.stderr[-2000:]
+    d = json.loads(p.stdout)      # exactly one object: the whole of stdout
+    jsonschema.validate(d, schema(command))
+    assert d["command"] == command and all(Path(cwd, f).exists() for f in d["files"])
+    return d
+
+
+@pytest.fixture(scope="module")
+def short(readme_folder):
+    return readme_folder[0]
+
+
+def test_json_of_run_compare_simulate(short):
+    d = check("run", ["--duration", "2", "-q"], short)
+    assert d["output"] in d["files"] and d["config"]["plant"] == "identified" and d["config"]["seed"] == 0
+    d = check("run", ["--duration", "2", "-q", "--pace"], short)
+    assert isinstance(d["timing"]["deadline_misses"], int)
+    d = check("compare", ["--duration", "2", "-q", "--name", "cmp"], short)
+    assert Path(short, d["figure"]).name == "cmp_ssp_compare.png" and len(d["files"]) >= 4
+    d = check("simulate", ["--duration", "2", "-q"], short)
+    assert d["pass"] is True and d["output"].endswith(".h5")
+
+
+def test_json_of_identify_design_calibrate(short):
+    d = check("identify", ["--duration", "20", "-q", "--name", "quick", "--no-figures"], short)
+    assert Path(d["output"]).name == "quick.h5" and d["files"] == [d["output"]]
+    d = check("design", [d["output"], "-q", "--no-figures"], short)
+    assert d["pass"] is True and Path(d["output"]).name == "quick_controller.h5"
+    d = check("calibrate", ["-q", "--name", "cal"], short)
+    assert d["pass"] is True and set(d["before"]) == {"command_error", "measurement_error"}
+    assert d["before"]["command_error"]["translation_mm"] > d["command_error"]["translation_mm"]
+
+
+def test_json_of_kinematics_capacity_plant_check(short):
+    d = check("kinematics", ["--preset", "hexapod"], short)
+    assert len(d["joints"]) == len(d["strokes_mm"]) and d["dofs"] == ["ux", "uy", "uz", "rx", "ry", "rz"]
+    run = Path(short, "marths_output", "elcentro_1940_ns_10pct_ff_fb_physical_steel-column.h5")
+    d = check("capacity", [str(run), "--name", "cap"], short)
+    assert d["pass"] is (not d["exceeds_pump"]) and Path(d["output"]).name == "cap.png"
+    d = check("plant-check", ["--method", "linear"], short)
+    assert d["pass"] is True and set(d["actuators"]) == {"X1", "X2", "Y1", "Z1", "Z2", "Z3"}
+
+
+# ------------------------------------------------------------------------------------------------------ the rules
+def test_output_ending_in_the_suffix_is_that_file(tmp_path):
+    d = check("calibrate", ["-q", "--output", "my_cal.json"], tmp_path)
+    assert d["output"] == "my_cal.json" and (tmp_path / "my_cal.json").exists()
+    d = check("calibrate", ["-q", "--output", "my_cal.json"], tmp_path)  # exists: a numbered name, not a loss
+    assert d["output"] == "my_cal_2.json"
+    d = check("calibrate", ["-q", "--output", "my_cal.json", "--overwrite"], tmp_path)
+    assert d["output"] == "my_cal.json"
+
+
+@pytest.mark.parametrize("args", [["run", "--bogus"], ["run", "--scale", "abc"], ["frobnicate"],
+                                  ["plot", "x.h5", "--kind", "polar"]])
+def test_usage_errors_are_one_line_exit_1_with_a_pointer_to_help(tmp_path, args):
+    p = marths(*args, cwd=tmp_path)
+    assert p.returncode == 1 and p.stderr.count("\n") == 1 and "--help" in p.stderr, p.stderr
+
+
+def test_old_underscore_spellings_are_accepted_with_a_note(tmp_path):
+    p = marths("kinematics", "--preset", "full_scale_lbcb", cwd=tmp_path)
+    assert p.returncode == 0 and "spelled full-scale-lbcb now" in p.stderr
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    p = subprocess.run(f"{shlex.quote(sys.executable)} -m marths.cli config | head -n 2", shell=True,
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 0 and p.stdout.count("\n") == 2 and p.stderr == "", p.stderr
+
+
+def test_aborted_run_exits_2_and_bad_input_exits_1(tmp_path):
+    p = marths("run", "--scale", "5", "--duration", "10", "--compensation", "none", "-q", "--no-figures",
+               cwd=tmp_path)
+    assert p.returncode == 2 and "ABORTED" in p.stdout
+    p = marths("run", "--scale", "50", "-q", cwd=tmp_path)
+    assert p.returncode == 1 and "record.scale = 50 is out of range (0, 5]" in p.stderr
+
+
+def test_every_option_of_every_command_has_help_and_no_doubled_percent():
+    import argparse
+
+    from marths.cli import build_parser
+
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in subs.choices.items():
+        assert sub.description, f"marths {name} has no description"
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f"marths {name} {action.option_strings or action.dest}: no help text"
+        assert "%%" not in sub.format_help(), f"marths {name} --help prints '%%'"
