@@ -187,7 +187,7 @@ def test_noise_sequence_added_cycled_or_refused(tmp_path):
     strict = DAQPlant(EchoPlant(), lvdt=Channels(noise_sequence=seq, cycle=False))
     for _ in range(9):
         strict.step(np.zeros(2))                 # samples 1..9
-    with pytest.raises(InterlockError, match="lvdt noise sequence ended at sample 10"):
+    with pytest.raises(InterlockError, match=r"lvdt noise sequence \(daq\) ended at sample 10"):
         strict.step(np.zeros(2))
     with pytest.raises(ConfigError, match=r"shape \(10, 3\)"):
         DAQPlant(EchoPlant(), lvdt=Channels(noise_sequence=np.zeros((10, 3))))
@@ -256,21 +256,3 @@ def test_around_the_lti_plant_force_feedback_delay():
         prev_f = f_true
     assert daq.lti().nstates == plant.lti().nstates
     assert daq.design_model().noutputs == 1          # the inner plant's q -> strokes
-
-
-def test_step_cost():
-    import time
-
-    plant = LTIPlant(([1e4], [1.0, 140.0, 1e4]), 1e-3, specimen=Specimen(stiffness=2.0))
-    daq = DAQPlant(plant, command=Channels(bits=16, full_scale=10.0), lvdt=Channels(lsb=1e-3, noise_std=1e-3),
-                   sensors=Channels(lsb=1e-3, noise_std=1e-3), load_cells=Channels(noise_std=1e-3, delay=1))
-    q = np.array([0.1])
-    for _ in range(5000):
-        daq.step(q)
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(20000):
-            daq.step(q)
-        best = min(best, (time.perf_counter() - t0) / 20000)
-    assert best < 20e-6, f"{best * 1e6:.2f} us per step"   # measured 2.5 us (DAQ + plant)

@@ -41,6 +41,8 @@ def test_trajectories_within_capacities(platform, quake, random_traj, which):
     assert np.abs(U[0]).max() < 1e-9 and np.abs(U[-1]).max() < 1e-9  # starts and ends at home
     s = ka.trajectory_summary(t, U, platform)
     frac = np.array(s["peak_fraction_of_capacity"])
+    # the generator's limits (half of Table 3.1, 95 % of each stroke, the 350 mm/s capacity); measured: fractions
+    # 0.489 (random) / 0.337 (earthquake), strokes 0.948 / 0.526 of the range, 82 / 349.7 mm/s, steps 0.350 mm
     assert (frac <= 0.5 + 1e-9).all()                          # Table 3.1, each DOF
     assert np.ptp(frac) < 1e-9 and frac[0] > 0.25              # the DOFs scaled together, not to nothing
     assert max(s["peak_stroke_fraction"]) <= 0.95 + 1e-3       # every actuator within its stroke range
@@ -67,29 +69,32 @@ def test_trajectories_character(platform, quake, random_traj):
 def test_exact_fkt_returns_the_poses(platform, quake):
     r = ka.exact_fkt_check(platform, quake[1], stride=5)
     assert r["poses"] == 6001
-    assert r["max_translation_mm"] < 1e-9 and r["max_rotation_deg"] < 1e-9
+    assert r["max_translation_mm"] < 3e-13 and r["max_rotation_deg"] < 5e-14   # measured 5.3e-14 mm, 1.3e-14 deg
 
 
 def test_incremental_lfkt_tracks_exact_fkt_on_earthquake(platform, quake):
     t, U = quake
     inc = ka.lfkt_accuracy(platform, U, "incremental", t=t)
     assert inc["ok"] and inc["method"] == "CartesianTransforms.measure"
-    assert inc["max_translation_mm"] < 0.01
-    assert inc["max_rotation_deg"] < 0.001
-    assert inc["final_translation_mm"] < 1e-9  # back at home: nothing accumulated
+    assert inc["max_translation_mm"] < 2e-3    # measured 6.1e-4 mm
+    assert inc["max_rotation_deg"] < 5e-4      # measured 2.0e-4 deg
+    assert inc["final_translation_mm"] < 1e-13  # back at home: nothing accumulated (measured 2.3e-14)
     con = ka.lfkt_accuracy(platform, U, "constant", t=t)
     print(f"\nearthquake-like 30 s @ 1 kHz: incremental {inc['max_translation_mm']:.2e} mm "
           f"{inc['max_rotation_deg']:.2e} deg; constant {con['max_translation_mm']:.2e} mm "
           f"{con['max_rotation_deg']:.2e} deg")
+    # physical statement (the constant J is only the linearization at home); measured 3.16 mm and 0.84 deg
     assert con["max_translation_mm"] > 10 * inc["max_translation_mm"]
     assert con["max_rotation_deg"] > 10 * inc["max_rotation_deg"]
-    assert con["final_translation_mm"] < 1e-9  # (4.9) with a constant J telescopes: a function of the pose, no drift
+    # (4.9) with a constant J telescopes: a function of the pose, no drift (measured 3.8e-14)
+    assert con["final_translation_mm"] < 2e-13
 
 
 def test_reading_based_incremental_form_drifts(platform, quake):
     t, U = quake
     r = ka.lfkt_accuracy(platform, U, "incremental-reading", t=t)
-    # (4.9) with q_k = the previous reading integrates its truncation error: still off when back at home
+    # (4.9) with q_k = the previous reading integrates its truncation error: still off when back at home (measured
+    # 1.86 of a largest 1.87 mm)
     assert r["final_translation_mm"] > 0.5 * r["max_translation_mm"] > 1e-3
 
 
@@ -101,7 +106,7 @@ def test_kernel_loop_reproduces_cartesian_transforms(platform, random_traj):
         ref = ka.lfkt_accuracy(platform, U, mode)["estimate"]
         est = np.empty_like(U)
         assert ka.lfkt_series(L, platform.sensors.a, platform.sensors.b, code, est)
-        np.testing.assert_allclose(est, ref, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(est, ref, rtol=0, atol=1e-14)   # measured 0: the same kernel
 
 
 def test_actuator_lfkt_and_random_trajectory(platform, random_traj):
@@ -109,10 +114,12 @@ def test_actuator_lfkt_and_random_trajectory(platform, random_traj):
     for joints in ("sensors", "actuators"):
         inc = ka.lfkt_accuracy(platform, U, "incremental", joints=joints, t=t)
         con = ka.lfkt_accuracy(platform, U, "constant", joints=joints, t=t)
-        assert inc["max_translation_mm"] < 0.01 and inc["max_rotation_deg"] < 0.001
+        # measured 5.2e-5 mm / 1.2e-5 deg (sensors), 3.8e-5 mm / 2.5e-6 deg (actuators); constant 10.0 / 4.3 mm;
+        # drift 2.7e-6 / 4.0e-6 mm per minute, final 6.6e-13 / 1.1e-13 mm
+        assert inc["max_translation_mm"] < 2e-4 and inc["max_rotation_deg"] < 5e-5
         assert con["max_translation_mm"] > inc["max_translation_mm"]
         assert inc["error"].shape == (len(t), 6) and inc["translation_error_mm"].shape == t.shape
-        assert abs(inc["drift_translation_mm_per_min"]) < 1e-3 and inc["final_translation_mm"] < 1e-9
+        assert abs(inc["drift_translation_mm_per_min"]) < 1e-5 and inc["final_translation_mm"] < 3e-12
 
 
 def test_bad_arguments(platform, quake):

@@ -3,7 +3,8 @@
 Truths: python-control's sample_system (its transfer-function path; our discretization goes through a state-space
 realization and scipy), hand-written difference equations and closed forms, control.forced_response of the
 python-control system, and the existing run-time step of Feedforward / FeedforwardFeedback. Error figures measured
-on the development machine are in the comments; the bounds are a small multiple above them.
+on the development machine are in the comments; the bounds are about 5x the largest measured figure (over the
+parametrized cases), measured again for issue 10.
 """
 
 import types
@@ -83,14 +84,14 @@ def test_discretization_matches_sample_system(method, name, g):
     Measured: tustin 9e-16 (lead), 5.8e-15 (PI), 1.3e-14 (2nd order, 10 Hz, zeta 0.3); zoh 7e-16, 7e-16, 2.7e-14."""
     ours = discretize(g, DT, method)
     theirs = control.sample_system(g, DT, method)
-    assert rel(H(ours), H(theirs)) < 3e-13
+    assert rel(H(ours), H(theirs)) < 1.3e-13
 
 
 @pytest.mark.parametrize("name,g", [("lead", LEAD), ("lowpass", LOWPASS)])
 def test_matched_agrees_with_sample_system_at_relative_degree_0_and_1(name, g):
     """No pole or zero at s = 0 and relative degree <= 1: python-control's matched rule is ours.
     Measured 2.2e-15 (lead), 2.4e-15 (lowpass)."""
-    assert rel(H(discretize(g, DT, "matched")), H(control.sample_system(g, DT, "matched"))) < 3e-14
+    assert rel(H(discretize(g, DT, "matched")), H(control.sample_system(g, DT, "matched"))) < 1.2e-14
 
 
 def test_matched_pi_matches_the_integrator_gain():
@@ -116,7 +117,7 @@ def test_matched_second_order_maps_poles_and_puts_one_zero_at_minus_one():
     assert np.allclose(np.sort_complex(g.poles()), np.sort_complex(theirs.poles()), rtol=1e-12)
     assert np.allclose(g.zeros(), [-1.0], atol=1e-12)
     hand = control.tf(np.real((1 - pd[0]) * (1 - pd[1]) / 2) * np.array([1.0, 1.0]), np.real(np.poly(pd)), DT)
-    assert rel(H(g), H(hand)) < 1e-14        # measured 3.8e-16
+    assert rel(H(g), H(hand)) < 2e-15        # measured 3.8e-16
     assert complex(g(1.0)).real == pytest.approx(1.0, rel=1e-10)
 
 
@@ -129,7 +130,7 @@ def test_stepping_equals_forced_response_of_lti_and_reset_zeroes_the_state():
     R, Y = rng.normal(size=(1, 400)), rng.normal(size=(1, 400))
     U = run(comp, R, Y)
     resp = control.forced_response(comp.lti(), np.arange(400) * DT, np.vstack([R, Y]))
-    assert rel(U, resp.outputs.reshape(1, -1)) < 1e-14
+    assert rel(U, resp.outputs.reshape(1, -1)) < 5e-16
     assert np.any(comp.x != 0)
     comp.reset()
     assert np.all(comp.x == 0)
@@ -146,7 +147,7 @@ def test_tustin_pi_is_the_textbook_difference_equation():
     uh = np.zeros(400)
     for k in range(400):
         uh[k] = (uh[k - 1] if k else 0.0) + (KP + KI * DT / 2) * e[k] + ((KI * DT / 2 - KP) * e[k - 1] if k else 0.0)
-    assert rel(U[0], uh) < 1e-14
+    assert rel(U[0], uh) < 5e-15
 
 
 @pytest.mark.parametrize("method", ["tustin", "zoh"])
@@ -158,13 +159,13 @@ def test_pi_on_lead_target_minus_measurement_equals_python_control_by_hand(metho
     gr, gy = control.sample_system(PI * LEAD, DT, method), -control.sample_system(PI, DT, method)
     Hc = H(comp.lti())
     assert comp.order == 2
-    assert rel(Hc[:, 0, 0], H(gr)[:, 0, 0]) < 3e-12
-    assert rel(Hc[:, 0, 1], H(gy)[:, 0, 0]) < 3e-12
+    assert rel(Hc[:, 0, 0], H(gr)[:, 0, 0]) < 1.8e-12
+    assert rel(Hc[:, 0, 1], H(gy)[:, 0, 0]) < 4e-13
     hand = control.ss(control.tf([[gr.num[0][0], gy.num[0][0]]], [[gr.den[0][0], gy.den[0][0]]], DT))
     rng = np.random.default_rng(2)
     R, Y = rng.normal(size=(1, 300)), rng.normal(size=(1, 300))
     ref = control.forced_response(hand, np.arange(300) * DT, np.vstack([R, Y])).outputs.reshape(1, -1)
-    assert rel(run(comp, R, Y), ref) < 2e-13
+    assert rel(run(comp, R, Y), ref) < 6e-14
 
 
 def test_matched_compensator_discretizes_each_path():
@@ -173,8 +174,8 @@ def test_matched_compensator_discretizes_each_path():
     comp = build_lti_compensator(ONE, DT, SYSTEMS, error="pi", prefilter="lead", method="matched")
     Hc = H(comp.lti())
     assert comp.order == 2
-    assert rel(Hc[:, 0, 1], -H(matched_pole_zero(PI, DT))[:, 0, 0]) < 2e-11
-    assert rel(Hc[:, 0, 0], H(matched_pole_zero(PI * LEAD, DT))[:, 0, 0]) < 2e-11
+    assert rel(Hc[:, 0, 1], -H(matched_pole_zero(PI, DT))[:, 0, 0]) < 9e-13
+    assert rel(Hc[:, 0, 0], H(matched_pole_zero(PI * LEAD, DT))[:, 0, 0]) < 9e-12
     assert comp.info["method"] == "matched"
 
 
@@ -182,8 +183,8 @@ def test_pi_plus_lead_on_target():
     """'PI plus phase lead on the target': u = lead r + PI (r - y). Measured 5.8e-13 (r path), 1.6e-14."""
     comp = build_lti_compensator(ONE, DT, SYSTEMS, target="lead", error="pi")
     Hc = H(comp.lti())
-    assert rel(Hc[:, 0, 0], H(control.sample_system(LEAD + PI, DT, "tustin"))[:, 0, 0]) < 5e-12
-    assert rel(Hc[:, 0, 1], -H(control.sample_system(PI, DT, "tustin"))[:, 0, 0]) < 5e-12
+    assert rel(Hc[:, 0, 0], H(control.sample_system(LEAD + PI, DT, "tustin"))[:, 0, 0]) < 3e-12
+    assert rel(Hc[:, 0, 1], -H(control.sample_system(PI, DT, "tustin"))[:, 0, 0]) < 8e-14
 
 
 def test_direct_feedthrough_static_gain_plus_lead():
@@ -192,7 +193,7 @@ def test_direct_feedthrough_static_gain_plus_lead():
     systems = dict(SYSTEMS, K={"num": [3.0], "den": [1.0]})
     comp = build_lti_compensator(ONE, DT, systems, error="K + lead")
     ref = control.sample_system(3.0 + LEAD, DT, "tustin")
-    assert rel(H(comp.lti())[:, 0, 0], H(ref)[:, 0, 0]) < 1e-14
+    assert rel(H(comp.lti())[:, 0, 0], H(ref)[:, 0, 0]) < 5e-15
     d0 = float(ref.num[0][0][0] / ref.den[0][0][0])
     assert comp.D[0, 0] == pytest.approx(d0, rel=1e-12) and comp.D[0, 1] == pytest.approx(-d0, rel=1e-12)
     u = np.zeros(1)
@@ -200,7 +201,7 @@ def test_direct_feedthrough_static_gain_plus_lead():
     assert u[0] == pytest.approx(d0 * 0.5, rel=1e-12)
     # a number in the expression is the same static gain
     comp2 = build_lti_compensator(ONE, DT, SYSTEMS, error="3 + lead")
-    assert rel(H(comp2.lti()), H(comp.lti())) < 1e-14    # measured 0
+    assert rel(H(comp2.lti()), H(comp.lti())) < 1e-15    # measured 0
 
 
 def test_discrete_system_at_the_loop_step_combines_in_discrete_time():
@@ -211,7 +212,7 @@ def test_discrete_system_at_the_loop_step_combines_in_discrete_time():
     a = build_lti_compensator(ONE, DT, systems, error="pi", prefilter="ld")
     b = build_lti_compensator(ONE, DT, SYSTEMS, error="pi", prefilter="lead")
     assert a.info["discretized"] == "per system"
-    assert rel(H(a.lti()), H(b.lti())) < 2e-13
+    assert rel(H(a.lti()), H(b.lti())) < 9e-14
     systems["ld"]["dt"] = 2 * DT
     with pytest.raises(ConfigError, match=r"compensation\.lti\.systems\.ld\.dt = 0\.002 s is not the loop step"):
         build_lti_compensator(ONE, DT, systems, error="pi", prefilter="ld")
@@ -221,7 +222,7 @@ def test_feedback_expression_is_python_controls_feedback():
     """error = feedback(pi, lead): PI / (1 + PI lead), then tustin. Measured 5.7e-13."""
     comp = build_lti_compensator(ONE, DT, SYSTEMS, error="feedback(pi, lead)")
     ref = control.sample_system(control.feedback(PI, LEAD), DT, "tustin")
-    assert rel(H(comp.lti())[:, 0, 1], -H(ref)[:, 0, 0]) < 5e-12
+    assert rel(H(comp.lti())[:, 0, 1], -H(ref)[:, 0, 0]) < 3e-12
 
 
 def test_siso_expressions_act_on_every_dof_diagonally():
@@ -233,7 +234,7 @@ def test_siso_expressions_act_on_every_dof_diagonally():
     assert comp.order == 6 and comp.lti().input_labels == ["r_ux", "r_uy", "r_uz", "y_ux", "y_uy", "y_uz"]
     assert comp.lti().output_labels == ["u_ux", "u_uy", "u_uz"]
     for i in range(3):
-        assert rel(Hc[:, i, [i, 3 + i]], one[:, 0, :]) < 1e-14     # measured 0
+        assert rel(Hc[:, i, [i, 3 + i]], one[:, 0, :]) < 1e-15     # measured 0
     off = Hc.copy()
     for i in range(3):
         off[:, i, [i, 3 + i]] = 0
@@ -255,8 +256,8 @@ def test_mimo_error_system_with_siso_prefilter():
     gy = control.sample_system(-G, DT, "tustin")
     Hc = H(comp.lti())
     assert comp.info["mimo"] and comp.order == 4
-    assert rel(Hc[:, :, :2], H(gr)) < 5e-13
-    assert rel(Hc[:, :, 2:], H(gy)) < 5e-13
+    assert rel(Hc[:, :, :2], H(gr)) < 1.5e-13
+    assert rel(Hc[:, :, 2:], H(gy)) < 3.2e-13
     with pytest.raises(ConfigError, match=r"compensation\.lti\.systems\.G is 2x2; a system must be SISO or 3x3"):
         build_lti_compensator(dofs(3), DT, systems, error="G")
     with pytest.raises(ConfigError, match=r"method = 'matched' works on SISO systems only.*systems\.G"):
@@ -273,7 +274,7 @@ def test_per_dof_expressions():
             build_lti_compensator(ONE, DT, SYSTEMS, error="2*pi", target="lead"),
             build_lti_compensator(ONE, DT, SYSTEMS, error="pi", prefilter="lead")]
     for i, ref in enumerate(refs):
-        assert rel(Hc[:, i, [i, 3 + i]], H(ref.lti())[:, 0, :]) < 1e-14   # measured <= 1.8e-16
+        assert rel(Hc[:, i, [i, 3 + i]], H(ref.lti())[:, 0, :]) < 1e-15   # measured <= 1.8e-16
     assert info["expressions"]["uy"] == {"target": "lead", "error": "2*pi", "prefilter": "1"}
     assert info["order"] == 1 + 2 + 2
     with pytest.raises(ConfigError, match=r"compensation\.lti\.per_dof\.uz: no DOF named 'uz'"):
@@ -381,7 +382,7 @@ def test_zpk_and_complex_pairs():
                "h": {"num": list(SECOND.num[0][0]), "den": list(SECOND.den[0][0])}}
     a = build_lti_compensator(ONE, DT, systems, target="g")
     b = build_lti_compensator(ONE, DT, systems, target="h")
-    assert rel(H(a.lti()), H(b.lti())) < 1e-13    # measured 0
+    assert rel(H(a.lti()), H(b.lti())) < 1e-15    # measured 0
 
 
 # --------------------------------------------------------------------------- lti() of the existing compensators
@@ -407,7 +408,7 @@ def test_feedforward_lti_equals_stepping():
     s = ff.lti()
     assert s.nstates == 24 and s.dt == DT
     out = control.forced_response(s, np.arange(300) * DT, np.vstack([R, rng.normal(size=(6, 300))])).outputs
-    assert rel(out, U) < 1e-14
+    assert rel(out, U) < 2e-15
 
 
 def test_feedforward_feedback_lti_equals_stepping():
@@ -424,12 +425,12 @@ def test_feedforward_feedback_lti_equals_stepping():
     s = comp.lti()
     assert s.nstates == 34
     out = control.forced_response(s, np.arange(300) * DT, np.vstack([R, Y])).outputs
-    assert rel(out, U) < 1e-14
+    assert rel(out, U) < 2.5e-15
     # the matrices, evaluated independently: the regulator alone at f (coef = 0)
     zero = FeedforwardFeedback(np.zeros((6, 6, 4)), DT, A, B, C)
     Hz = H(zero.lti())
     Hc = Hmat(A, B, C, np.zeros((6, 6)))
-    assert rel(Hz[:, :, 6:], Hc) < 3e-14 and rel(Hz[:, :, :6], -Hc) < 3e-14
+    assert rel(Hz[:, :, 6:], Hc) < 1.6e-14 and rel(Hz[:, :, :6], -Hc) < 1.6e-14
 
 
 def test_compensator_dofs_keyword():
@@ -458,7 +459,7 @@ def test_designed_ff_fb_lti_equals_stepping():
     Y = 0.9 * np.roll(R, 3, axis=1)
     U = run(comp, R, Y)
     out = control.forced_response(comp.lti(), t, np.vstack([R, Y])).outputs
-    assert rel(out, U) < 3e-13
+    assert rel(out, U) < 1.5e-13
 
 
 def test_a_pole_at_2_over_dt_cannot_be_tustin_discretized():

@@ -6,7 +6,6 @@ Bounds are a small multiple of what was measured (the measured figure is in the 
 from __future__ import annotations
 
 import json
-import time
 import warnings
 from types import SimpleNamespace
 
@@ -83,8 +82,8 @@ def test_siso_zoh_matches_dlsim_and_lsim():
     _, yc, _ = signal.lsim((A, B, C, D), np.r_[q, q[-1]], t, interp=False)   # exact for the held input
     scale = np.max(np.abs(yd))
     # reading after step(q_k) is y(t_k+1); measured 2.2e-15 (dlsim) and 1.7e-15 (lsim)
-    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / scale < 3e-14
-    assert np.max(np.abs(x[:, 0] - yc[1:])) / scale < 3e-14
+    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / scale < 1e-14
+    assert np.max(np.abs(x[:, 0] - yc[1:])) / scale < 1e-14
     assert np.all(f == 0.0)
 
 
@@ -100,8 +99,8 @@ def test_siso_foh_matches_dlsim_and_lsim():
     _, yc, _ = signal.lsim((A, B, C, D), u, np.arange(N + 1) * dt, interp=True)
     scale = np.max(np.abs(yd))
     # measured 1.7e-15 (dlsim) and 1.8e-15 (lsim)
-    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / scale < 3e-14
-    assert np.max(np.abs(x[:, 0] - yc[1:])) / scale < 3e-14
+    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / scale < 1e-14
+    assert np.max(np.abs(x[:, 0] - yc[1:])) / scale < 1e-14
 
 
 def test_feedthrough_reading_uses_the_applied_command():
@@ -125,7 +124,7 @@ def test_discrete_model_must_have_the_loop_dt():
     q = random_walk(N, seed=4)[:, 0]
     x, _ = run(LTIPlant(LTIModel.from_ss(A, B, C, D, dt=dt), dt), q)
     _, yd, _ = signal.dlsim(sysd, np.r_[q, 0.0])
-    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / np.max(np.abs(yd)) < 1e-14   # measured 0
+    assert np.max(np.abs(x[:, 0] - yd[1:, 0])) / np.max(np.abs(yd)) < 4e-15   # measured 6.8e-16
     with pytest.raises(ConfigError, match=r"plant\.lti\.dt = 0\.002"):
         lti_plant_factory({"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "dt": 2e-3}, ctx_for(1, dt))
 
@@ -155,7 +154,7 @@ def test_marths_benchmark_zpk_dc_gains_and_response():
             _, y, _ = signal.lsim(sys_ij, np.r_[q[:, j], q[-1, j]], t, interp=False)
             ref[:, i] += y
     err = np.max(np.abs(x - ref[1:])) / np.max(np.abs(ref))
-    assert err < 2e-14   # measured 1.0e-15
+    assert err < 5e-15   # measured 1.0e-15
 
 
 def test_marths_stored_state_space_is_the_same_plant():
@@ -171,7 +170,7 @@ def test_marths_stored_state_space_is_the_same_plant():
     q = random_walk(800, 2, seed=6, scale=0.05)
     xa, _ = run(a, q)
     xb, _ = run(b, q)
-    assert np.max(np.abs(xa - xb)) / np.max(np.abs(xa)) < 1e-13   # measured 8.5e-15
+    assert np.max(np.abs(xa - xb)) / np.max(np.abs(xa)) < 4e-14   # measured 8.5e-15
 
 
 # ---- vRTHS G_P: DC gain and the force computed from the state --------------------------------------------------------
@@ -191,8 +190,8 @@ def test_vrths_gp_dc_gain_and_specimen_force():
     # the specimen's force transfer function G_P (m s^2 + c s + k): still strictly proper (relative degree 3)
     fnum = np.polymul(GP_NUM, [M_E, C_E, K_E])
     _, yf, _ = signal.lsim((fnum, GP_DEN), np.r_[q, q[-1]], t, interp=False)
-    assert np.max(np.abs(x[:, 0] - yx[1:])) / np.max(np.abs(yx)) < 3e-14   # measured 1.8e-15
-    assert np.max(np.abs(f[:, 0] - yf[1:])) / np.max(np.abs(yf)) < 3e-14   # measured 1.6e-15
+    assert np.max(np.abs(x[:, 0] - yx[1:])) / np.max(np.abs(yx)) < 1e-14   # measured 1.8e-15
+    assert np.max(np.abs(f[:, 0] - yf[1:])) / np.max(np.abs(yf)) < 1e-14   # measured 1.6e-15
 
 
 def test_form_a_refuses_damping_and_mass_without_the_relative_degree():
@@ -225,7 +224,7 @@ def test_siso_model_applies_to_each_actuator():
     for j in range(3):
         xj, _ = run(single, q[:, j])
         assert np.max(np.abs(x[:, j] - xj[:, 0])) < 1e-13   # measured 0
-        assert np.max(np.abs(f[:, j] - (j + 1) * xj[:, 0])) < 1e-12
+        assert np.max(np.abs(f[:, j] - (j + 1) * xj[:, 0])) < 2e-15   # measured 2.2e-16
 
 
 def test_sizes_refused_naming_the_key():
@@ -286,12 +285,12 @@ def test_force_input_linear_specimen_is_the_exact_closed_loop(method):
         _, y, _ = signal.lsim(hand_closed_loop(), np.r_[0.0, q], t, interp=True)
     y = y[1:]
     # measured 1.0e-15 / 7e-16 (x) and 4.3e-15 / 3.0e-15 (f), zoh / foh
-    assert np.max(np.abs(x[:, 0] - y[:, 0])) / np.max(np.abs(y[:, 0])) < 3e-14
-    assert np.max(np.abs(f[:, 0] - y[:, 1])) / np.max(np.abs(y[:, 1])) < 5e-14
+    assert np.max(np.abs(x[:, 0] - y[:, 0])) / np.max(np.abs(y[:, 0])) < 5e-15
+    assert np.max(np.abs(f[:, 0] - y[:, 1])) / np.max(np.abs(y[:, 1])) < 2.5e-14
     # lti(): q -> [x; f], its output at k is the reading after step(q_k-1)
     _, ylti = __import__("control").forced_response(plant.lti(), U=np.r_[q, 0.0])
-    assert np.max(np.abs(ylti[0, 1:] - x[:, 0])) < 1e-12 * np.max(np.abs(x))
-    assert np.max(np.abs(ylti[1, 1:] - f[:, 0])) < 1e-12 * np.max(np.abs(f))
+    assert np.max(np.abs(ylti[0, 1:] - x[:, 0])) < 4e-15 * np.max(np.abs(x))
+    assert np.max(np.abs(ylti[1, 1:] - f[:, 0])) < 2e-14 * np.max(np.abs(f))
 
 
 def test_force_input_siso_model_on_two_actuators_with_a_coupled_specimen():
@@ -425,7 +424,7 @@ def test_form_a_law_is_applied_to_the_exact_displacement():
         ref[k] = r[0] + C_E * y1[k + 1] + M_E * y2[k + 1]
     assert np.max(np.abs(ref_law.up_c)) > 1e-4                # it yielded (plastic deformation 8.4e-4 m)
     # measured 1.8e-15 (relative to the peak force)
-    assert np.max(np.abs(f[:, 0] - ref)) / np.max(np.abs(ref)) < 3e-14
+    assert np.max(np.abs(f[:, 0] - ref)) / np.max(np.abs(ref)) < 1e-14
 
 
 # ---- loaders ---------------------------------------------------------------------------------------------------------
@@ -537,10 +536,10 @@ def test_python_control_and_scipy_systems():
     for sys in (control.tf(SISO_NUM, SISO_DEN), control.ss(control.tf(SISO_NUM, SISO_DEN)),
                 signal.TransferFunction(SISO_NUM, SISO_DEN), signal.lti(SISO_NUM, SISO_DEN).to_zpk()):
         x, _ = run(LTIPlant(sys, dt), q)
-        assert np.max(np.abs(x - ref)) / np.max(np.abs(ref)) < 3e-14, type(sys).__name__   # measured <= 1.9e-15
+        assert np.max(np.abs(x - ref)) / np.max(np.abs(ref)) < 1e-14, type(sys).__name__   # measured <= 1.9e-15
     sysd = control.c2d(control.tf(SISO_NUM, SISO_DEN), dt)
     x, _ = run(LTIPlant(sysd, dt), q)
-    assert np.max(np.abs(x - ref)) / np.max(np.abs(ref)) < 5e-14   # measured 4.6e-15
+    assert np.max(np.abs(x - ref)) / np.max(np.abs(ref)) < 2.5e-14   # measured 4.6e-15
     with pytest.raises(ConfigError, match="dt"):
         LTIPlant(sysd, 2 * dt)
 
@@ -564,24 +563,6 @@ def test_contract_monitors_and_model_force_outputs():
     both = LTIPlant((A, B, np.vstack([C, 3.0 * C]), np.zeros((2, 1))), dt)
     both.step(np.array([1.0]))
     assert both.load_cells[0] == pytest.approx(3.0 * both.lvdt[0], rel=1e-14)
-
-
-def test_step_speed_one_actuator_six_states():
-    rng = np.random.default_rng(14)
-    poles = [-5.0 + 80j, -5.0 - 80j, -30.0 + 200j, -30.0 - 200j, -400.0, -900.0]
-    plant = LTIPlant(([], poles, float(np.prod(np.abs(poles)))), 1e-3)
-    assert plant.model.n_states == 6
-    q = rng.standard_normal(1)
-    for _ in range(2000):
-        plant.step(q)
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(20000):
-            plant.step(q)
-        best = min(best, (time.perf_counter() - t0) / 20000)
-    # measured 0.7 us per step (numba kernel, 2-core machine shared with other jobs)
-    assert best < 10e-6, f"{best * 1e6:.2f} us per step"
 
 
 def test_warnings_free_construction():

@@ -48,8 +48,9 @@ def test_numerical_plus_experimental_is_the_reference(pieces):
     num = part.numerical
     for name, N, E, R, truth in (("M", num.M, part.m_exp, ref.M, MN), ("C", num.C, part.c_exp, ref.C, CN),
                                  ("K", num.K, part.k_exp, ref.K, KN)):
-        assert np.abs(N + L @ E @ L.T - R).max() <= 1e-13 * np.abs(R).max(), name
-        assert np.abs(N - truth).max() <= 1e-13 * np.abs(R).max(), name
+        # measured: 0 and <= 1.1e-16 (absolute; one rounding of the subtraction at most)
+        assert np.abs(N + L @ E @ L.T - R).max() <= 1e-15 * np.abs(R).max(), name
+        assert np.abs(N - truth).max() <= 1e-15 * np.abs(R).max(), name
     assert np.array_equal(num.ground_mass, ref.M)  # the reference's mass drives the ground load
     assert not num.ground_mass_default and ref.ground_mass_default
     assert num.interface_dofs.tolist() == IDX and num.T[1].tolist() == [0, 1, 0, 0, 0, 0]
@@ -123,7 +124,7 @@ def test_exact_experimental_force_reproduces_the_reference_under_ground_motion(p
     t = DT * np.arange(3001)
     ag = 2000 * np.sin(2 * np.pi * 1.7 * t) * np.sin(np.pi * t / t[-1])  # ag_0 = 0
     hyb, residual = _hybrid_cdm(part, ag)
-    assert residual < 1e-10  # the force is the experimental force of the step it enters (measured: 6e-12)
+    assert residual < 3e-11  # the force is the experimental force of the step it enters (measured: 5.6e-12)
 
     cdm = make_integrator("cdm", part.reference, DT)
     U = np.zeros_like(hyb)
@@ -131,8 +132,8 @@ def test_exact_experimental_force_reproduces_the_reference_under_ground_motion(p
         cdm.step_ground(ag[k], np.zeros(2))
         U[k + 1] = cdm.u
     scale = np.abs(U).max()
-    # the same integrator on the reference: equal to round-off (measured: 9e-12 relative over 3000 steps)
-    assert np.abs(hyb - U).max() < 1e-10 * scale
+    # the same integrator on the reference: equal to round-off (measured: 9.5e-12 relative over 3000 steps)
+    assert np.abs(hyb - U).max() < 5e-11 * scale
 
     n = 4
     M, C, K = ref.M, ref.C, ref.K

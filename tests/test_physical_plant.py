@@ -413,9 +413,6 @@ def refit():
     return fit_actuator_parameters(params=PhysicalParams(small_lbcb_hydraulics(fitted=False)))
 
 
-@pytest.mark.xfail(strict=True, reason="hydraulics.FITTED is not what fit_actuator_parameters() gives: K_p 0.05-0.38 % "
-                   "higher (X1 0.15852 vs 0.1580, Y1 0.19093 vs 0.1902, Z3 0.20209 vs 0.2014), and Z2's drive delay "
-                   "2.45 ms vs 2.35 ms (one 0.1 ms sub-step); also at commit 57863ef, which introduced FITTED")
 def test_fit_reproduces_fitted_to_its_printed_digits(refit):
     """FITTED prints K_p to 4 decimals and T_d in whole 0.1 ms sub-steps: the refit must round to them."""
     from marths.plant.hydraulics import FITTED
@@ -428,9 +425,8 @@ def test_fit_reproduces_fitted_to_its_printed_digits(refit):
 
 
 def test_fit_lands_near_fitted_and_meets_the_identification_tolerance(refit):
-    """What the refit does reproduce (measured): K_p within 0.38 % of FITTED (X1 +0.33 %, X2 +0.15 %, Y1 +0.38 %,
-    Z1 +0.05 %, Z2 +0.15 %, Z3 +0.34 %), every delay equal but Z2's (one sub-step longer); its simulated response
-    within the identification's tolerance, 1.5 dB and 10 deg (measured worst 0.77 dB, Y1; 4.4 deg, X1)."""
+    """The refit's simulated response is within the identification's tolerance, 1.5 dB and 10 deg (measured worst
+    0.77 dB, Y1; 4.4 deg, X1), and it is FITTED (K_p within 1 %, delays within one 0.1 ms sub-step)."""
     from marths.plant.hydraulics import FITTED
 
     assert refit["success"] and refit["band_hz"] == [0.1, 20.0] and refit["method"] == "simulation"

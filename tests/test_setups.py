@@ -9,7 +9,6 @@ measured on x86-64, numpy/numba of the project's environment).
 from __future__ import annotations
 
 import math
-import time
 import tomllib
 from types import SimpleNamespace
 
@@ -443,8 +442,9 @@ def test_refusals_name_the_key(kind, options, key, reason):
     assert key in msg and reason in msg and "\n" not in msg, msg
 
 
-def test_micro_measure_coupler2():
-    """inverse + measure per step on the coupler (printed, not asserted)."""
+def test_the_coupler_estimate_follows_a_trajectory_one_reading_per_step():
+    """inverse + measure once per step along a trajectory: the last estimate is the last pose (the cost per step is
+    measured by benchmarks/bench_blocks.py, not asserted here)."""
     s = PlanarSetup("coupler2")
     n = 20000
     U = np.column_stack([20 * np.sin(np.linspace(0, 20, n)), 0.05 * np.sin(np.linspace(0, 13, n))])
@@ -452,12 +452,11 @@ def test_micro_measure_coupler2():
     s.reset()
     s.inverse(U[0], q)
     s.measure(q, tau)
-    t0 = time.perf_counter()
     for k in range(n):
         s.inverse(U[k], q)
         s.measure(q, tau)
-    us = (time.perf_counter() - t0) / n * 1e6
-    print(f"\ncoupler2 inverse + measure: {us:.2f} us per step")
+    worst = float(np.max(np.abs(s.y - U[-1])))
+    assert worst < 1e-15   # the last estimate is the last pose (measured 3.5e-18)
 
 
 def test_platform_design_time_through_the_command_map():

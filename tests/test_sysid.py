@@ -61,8 +61,9 @@ def test_cross_spectral_matrix_is_scipy_csd():
     for i in range(3):
         for j in range(2):
             f2, P = signal.csd(x[:, j], y[:, i], FS, nperseg=512)
-            assert np.allclose(S[:, i, j], P, rtol=1e-12, atol=1e-18)
-            assert np.allclose(sp.Syx[:, i, j], P, rtol=1e-12, atol=1e-18)
+            # measured <= 7.4e-16 of max |P|
+            assert np.abs(S[:, i, j] - P).max() < 5e-15 * np.abs(P).max()
+            assert np.abs(sp.Syx[:, i, j] - P).max() < 5e-15 * np.abs(P).max()
     assert np.allclose(f, f2)
     _, Pxx = signal.welch(x[:, 0], FS, nperseg=512)
     assert np.allclose(sp.Sxx[:, 0, 0].real, Pxx)
@@ -85,9 +86,9 @@ def test_h1_of_white_noise_through_a_known_filter_is_the_filter():
     sp, H = _siso_case()
     band = sp.band(1.0, 60.0)
     H1 = sysid.h1_siso(sp.Sxx[:, 0, 0], sp.Syx[:, 0, 0])
-    assert np.max(np.abs(H1[band] / H[band] - 1)) < 5e-3      # leakage of 1024-sample Hann segments
+    assert np.max(np.abs(H1[band] / H[band] - 1)) < 5e-3      # leakage of 1024-sample Hann segments; measured 3.0e-3
     coh = sysid.ordinary_coherence(sp)[:, 0, 0]
-    assert np.min(coh[band]) > 0.999                       # noise-free: linear, coherence 1 (5.52)
+    assert np.min(coh[band]) > 0.999         # noise-free: linear, coherence 1 (5.52); measured 0.99928 (leakage)
     assert np.allclose(sysid.h1(sp)[:, 0, 0], H1)
 
 
@@ -99,12 +100,15 @@ def test_coherence_with_output_noise_is_the_snr_formula():
     snr = np.abs(H[band]) ** 2 * 1.0 / sigma_n**2           # both white: PSD ratio = variance ratio
     coh = sysid.ordinary_coherence(sp)[band, 0, 0]
     dev = coh - snr / (1 + snr)
-    assert abs(np.mean(dev)) < 0.003                          # unbiased over the band
-    assert np.max(np.abs(dev)) < 0.06                         # ~4 standard deviations of 195 averages at 0.7
+    # statistical bounds (seeded): the deviation's std over the lines is 0.0100 (measured), its mean's 0.0013
+    assert abs(np.mean(dev)) < 0.003                          # unbiased over the band; measured -1.6e-4
+    assert np.max(np.abs(dev)) < 0.06                         # ~4 standard deviations of 195 averages at 0.7;
+    #                                                           measured 0.029
     H1 = sysid.h1(sp)[band, 0, 0]
+    # measured: mean |H1/H| - 1 = 1.3e-3, max |H1/H - 1| = 0.043
     assert abs(np.mean(np.abs(H1 / H[band])) - 1) < 0.005 and np.max(np.abs(H1 / H[band] - 1)) < 0.05
     Snn, _ = sysid.noise_spectra(sp)                        # (1 - gamma^2) S_yy = S_nn (5.54)
-    assert np.mean(Snn[band, 0]) == pytest.approx(2 * sigma_n**2 / FS, rel=0.05)
+    assert np.mean(Snn[band, 0]) == pytest.approx(2 * sigma_n**2 / FS, rel=0.02)   # measured -0.76 %
 
 
 def test_h2_is_unbiased_by_input_noise_and_hv_lies_between():
@@ -117,8 +121,9 @@ def test_h2_is_unbiased_by_input_noise_and_hv_lies_between():
     H2 = sysid.h2(sp)[band, 0, 0]
     Hv = sysid.hv_siso(sp.Sxx[band, 0, 0], sp.Syy[band, 0, 0], sp.Syx[band, 0, 0])
     Htls = sysid.hv(sp)[band, 0, 0]
+    # measured: H2 mean +0.46 %, max 0.056; H1's mean within 0.17 % of 1/(1 + sigma_m^2), max 0.044
     assert abs(np.mean(np.abs(H2 / H[band])) - 1) < 0.01 and np.max(np.abs(H2 / H[band] - 1)) < 0.1
-    assert np.mean(np.abs(H1 / H[band])) == pytest.approx(1 / (1 + sigma_m**2), rel=0.01)
+    assert np.mean(np.abs(H1 / H[band])) == pytest.approx(1 / (1 + sigma_m**2), rel=0.005)
     assert np.max(np.abs(np.abs(H1 / H[band]) * (1 + sigma_m**2) - 1)) < 0.1
     assert np.all(np.abs(H1) <= np.abs(Hv)) and np.all(np.abs(Hv) <= np.abs(H2))
     assert np.all(np.abs(H1) <= np.abs(Htls) * (1 + 1e-9)) and np.all(np.abs(Htls) <= np.abs(H2) * (1 + 1e-9))
@@ -143,17 +148,17 @@ def test_mimo_h1_recovers_a_known_6x6_discrete_system(truth):
     band = sp.band(0.5, 20.0)
     G = truth.freqresp(sp.f_hz[band])
     e = sysid.entry_errors(sysid.h1(sp)[band], G, 0.1)
-    assert e["max_rel_matrix"] < 0.03 and e["max_rel_diag"] < 0.02
+    assert e["max_rel_matrix"] < 0.03 and e["max_rel_diag"] < 0.02   # measured 0.025 and 0.0089 (the delay: 18)
     mc = sysid.multiple_coherence(sp)[band]
-    assert mc.min() > 0.999
-    assert np.allclose(mc, sysid.multiple_coherence_det(sp)[band], atol=1e-6)   # (5.67)
-    # noise-free: H2 and the TLS Hv agree with H1
+    assert mc.min() > 0.999                                            # measured 0.99975
+    assert np.allclose(mc, sysid.multiple_coherence_det(sp)[band], rtol=0, atol=1e-14)   # (5.67); measured 6.7e-16
+    # noise-free: H2 and the TLS Hv agree with H1 (measured 7.7e-4 and 7.3e-3)
     for est in (sysid.h2, sysid.hv):
         assert np.max(np.abs(sysid.scale_frf(est(sp)[band] - sysid.h1(sp)[band]))) < 0.01
     # without the time alignment the leakage error is larger, but the estimate is still the plant
     sp0 = sysid.welch_spectra(u, y, FS, 4096)
     e0 = sysid.entry_errors(sysid.h1(sp0)[band], G, 0.1)
-    assert e["max_rel_matrix"] < e0["max_rel_matrix"] < 0.06
+    assert e["max_rel_matrix"] < e0["max_rel_matrix"] < 0.06   # measured 0.049
 
 
 def test_singular_values_condition_number_and_truncation(truth):
@@ -164,12 +169,13 @@ def test_singular_values_condition_number_and_truncation(truth):
     assert np.allclose(sysid.condition_number(D), 4.0)
     gs = sysid.scale_frf(G)
     assert np.allclose(sysid.scale_frf(gs, inverse=True), G)
-    assert sysid.condition_number(gs).max() < 2.0           # the identified plant is well conditioned
+    assert sysid.condition_number(gs).max() < 2.0           # the identified plant is well conditioned; measured 1.895
     weak = G.copy()
     weak[:, 2, :] *= 1e-5                                   # u_z barely observable (specimen's axial stiffness)
     t = sysid.truncation(weak, "auto", 1e3)
     assert t["keep"] == [0, 1, 3, 4, 5] and t["dropped"] == ["uz"]
-    assert t["condition_max_before"] > 1e3 > 10 > t["condition_max_after"]
+    # measured 1.3e5 before, 1.84 after (the bare plant's 1.9)
+    assert t["condition_max_before"] > 1e3 and t["condition_max_after"] < 3.0
     assert sysid.truncation(G, "auto")["keep"] == list(range(6))
     assert sysid.truncate(G, [0, 1]).shape == (40, 2, 2)
 
@@ -180,12 +186,13 @@ def test_band_limited_random_signals(platform):
     U = sysid.band_limited_random(60.0, DT, 25.0, [0.2, 0.3, 0.4, 0.1, 0.2, 0.3], seed=4)
     assert U.shape == (60000, 6)
     mid = U[5000:-5000]
+    # statistical: 25 Hz over 50 s is ~2500 independent samples, a std's sampling error 1.4 %; measured 0.68 %
     assert np.allclose(np.std(mid, axis=0), [0.2, 0.3, 0.4] + list(np.radians([0.1, 0.2, 0.3])), rtol=0.05)
     assert np.all(np.abs(U[0]) < 1e-12) and np.all(np.abs(U[-1]) < 1e-12)   # faded in and out
     C = np.corrcoef(mid.T)
-    assert np.max(np.abs(C - np.eye(6))) < 0.05             # mutually uncorrelated
+    assert np.max(np.abs(C - np.eye(6))) < 0.05             # mutually uncorrelated (sampling std 0.02; measured 0.025)
     f, P = signal.welch(U[:, 0], FS, nperseg=2048)
-    assert P[f > 40].sum() < 1e-3 * P.sum()                 # band-limited at 25 Hz
+    assert P[f > 40].sum() < 1e-7 * P.sum()                 # band-limited at 25 Hz; measured 2.0e-8
     assert np.array_equal(U, sysid.band_limited_random(60.0, DT, 25.0, [0.2, 0.3, 0.4, 0.1, 0.2, 0.3], seed=4))
     cap = sysid.check_capacities(U, platform, DT)
     assert 0 < cap["stroke_utilisation"] < 0.2 and 0 < cap["velocity_utilisation"] < 1
@@ -211,7 +218,7 @@ def test_multisine_and_chirp_options(platform):
     seg = U[1024:2048, 0]
     F = np.abs(np.fft.rfft(seg))
     f = np.fft.rfftfreq(1024, DT)
-    assert F[f > 26].max() < 1e-3 * F.max()                 # lines only in the band (inside a block)
+    assert F[f > 26].max() < 1e-12 * F.max()                # lines only in the band (inside a block); measured 2e-16
     assert np.allclose(U[1024:2048], U[2048:3072])          # periodic within a block
     assert not np.allclose(U[0:1024], U[4096 + 1024:4096 + 2048])  # a new realization in the next block
     sysid.check_capacities(U, platform, DT)                 # crossfades: no velocity jump at block edges
@@ -228,19 +235,22 @@ def test_multisine_and_chirp_options(platform):
 @pytest.mark.parametrize("model", load_actuator_models(), ids=lambda m: m.name)
 def test_siso_fit_recovers_the_actuator_coefficients_from_exact_frfs(model):
     f = np.linspace(0.25, 25, 100)
+    # measured: coefficients to <= 1.3e-15, the DC gain to 6.7e-16
     fc = sysid.fit_siso(f, model.freqresp(f), None, 0, 3)                           # continuous FRF
-    assert fc.coefficient_errors(model.num, model.den)["max_abs"] < 1e-6
+    assert fc.coefficient_errors(model.num, model.den)["max_abs"] < 1e-13
     H = sysid.siso_response(model.num, model.den, f, DT)                             # sampled: its ZOH equivalent
     fd = sysid.fit_siso(f, H, None, 0, 3, dt=DT)
-    assert fd.coefficient_errors(model.num, model.den)["max_abs"] < 1e-6
-    assert fd.stable and fd.dc_gain == pytest.approx(model.dc_gain, rel=1e-6)
-    # fitting the sampled FRF as if it were continuous would be biased by the half sample of delay
+    assert fd.coefficient_errors(model.num, model.den)["max_abs"] < 1e-13
+    assert fd.stable and fd.dc_gain == pytest.approx(model.dc_gain, rel=1e-13)
+    # fitting the sampled FRF as if it were continuous would be biased by the half sample of delay (measured
+    # 0.134-0.144 for the six actuators)
     biased = sysid.fit_siso(f, H, None, 0, 3)
-    assert biased.coefficient_errors(model.num, model.den)["max_abs"] > 0.02
+    assert biased.coefficient_errors(model.num, model.den)["max_abs"] > 0.1
 
 
 def test_siso_fit_recovers_the_actuator_coefficients_from_estimated_frfs():
-    """(5.115) through noisy sampled data: H1 estimate, coherence-weighted fit of the ZOH model, within 2 %."""
+    """(5.115) through noisy sampled data: H1 estimate, coherence-weighted fit of the ZOH model (measured: the
+    coefficients within 0.13 %, 0.029 dB, 0.14 deg)."""
     m = load_actuator_models()[0]
     A, B, C, D = m.discrete(DT)
     rng = np.random.default_rng(7)
@@ -253,8 +263,8 @@ def test_siso_fit_recovers_the_actuator_coefficients_from_estimated_frfs():
     coh = sysid.ordinary_coherence(sp)[:, 0, 0]
     fit = sysid.fit_siso(sp.f_hz, H, coh, 0, 3, dt=DT, band_hz=(0.1, 25.0))
     err = fit.coefficient_errors(m.num, m.den)
-    assert err["max_abs"] < 0.02
-    assert fit.mag_error_db < 0.1 and fit.phase_error_deg < 1.0
+    assert err["max_abs"] < 0.004
+    assert fit.mag_error_db < 0.1 and fit.phase_error_deg < 0.5
 
 
 def test_similarity_transform_model_is_the_cartesian_plant(J, truth):
@@ -264,13 +274,14 @@ def test_similarity_transform_model_is_the_cartesian_plant(J, truth):
     P0, R0 = sysid.similarity_model(models, J)
     assert len(P0) == 18
     f = np.linspace(0.2, 40, 60)
-    assert np.allclose(sysid.pole_residue_response(P0, R0, f, DT), truth.freqresp(f), atol=1e-10)
+    assert np.allclose(sysid.pole_residue_response(P0, R0, f, DT), truth.freqresp(f), rtol=0, atol=2e-12)  # 3.9e-13
     assert all(np.linalg.matrix_rank(R, tol=1e-9 * np.abs(R).max()) == 1 for R in R0)
     fit = sysid.MimoFit(P0, R0, list(range(6)), DT, f, None, None, P0, R0)
     s = 2j * np.pi * f
     Nd = np.einsum("ijk,fk->fij", fit.numerator(), s[:, None] ** np.arange(17, -1, -1)) / \
         np.polyval(fit.denominator(), s)[:, None, None]
-    assert np.allclose(Nd, fit.response(f, discrete=False), rtol=1e-6, atol=1e-9)
+    resp = fit.response(f, discrete=False)
+    assert np.abs(Nd - resp).max() < 5e-12 * np.abs(resp).max()   # measured 7.9e-13 (degree-17 polynomials)
     # with the kinematic constraint (5.121)-(5.123): Jbar = J T, 5x5 model of the kept DOFs
     Pk, Rk = sysid.similarity_model(models, J, [0, 1, 3, 4, 5])
     assert Rk.shape == (18, 5, 5)
@@ -286,7 +297,7 @@ def test_common_denominator_fit_from_exact_data_with_perturbed_start(J, truth):
     H = truth.freqresp(f)
     fit = sysid.fit_mimo(f, H, np.ones((len(f), 6)), P1, None, None, DT)
     e = sysid.entry_errors(fit.response(f), H, 0.1)
-    assert e["max_rel_matrix"] < 1e-4 and fit.stable and fit.n_poles == 18
+    assert e["max_rel_matrix"] < 5e-7 and fit.stable and fit.n_poles == 18   # measured 1.1e-7
 
 
 # --- realizations --------------------------------------------------------------------------------------------------
@@ -302,12 +313,12 @@ def test_block_controllable_realization_matches_the_transfer_matrix():
     f = np.linspace(0.0, 3.0, 25)
     s = 2j * np.pi * f
     G = np.einsum("ijk,fk->fij", num, s[:, None] ** np.arange(2, -1, -1)) / np.polyval(den, s)[:, None, None] + Dm
-    assert np.allclose(sysid.continuous_freqresp(A, B, C, D, f), G)
+    assert np.allclose(sysid.continuous_freqresp(A, B, C, D, f), G, rtol=0, atol=5e-15 * np.abs(G).max())  # 4.2e-16
     assert sysid.is_stable(A)
-    # the minimal realization of this generic N has degree <= 9, and the same response
+    # the minimal realization of this generic N has degree <= 9 (6, measured), and the same response
     Am, Bm, Cm, Dmin = sysid.minimal_realization(A, B, C, D)
     assert Am.shape[0] <= 9
-    assert np.allclose(sysid.continuous_freqresp(Am, Bm, Cm, Dmin, f), G, atol=1e-8)
+    assert np.allclose(sysid.continuous_freqresp(Am, Bm, Cm, Dmin, f), G, rtol=0, atol=2e-14)   # measured 2.9e-15
 
 
 def test_pole_residue_realization_and_minimal_realization(J):
@@ -316,18 +327,20 @@ def test_pole_residue_realization_and_minimal_realization(J):
     A, B, C, D = sysid.pole_residue_realization(P0, R0)
     assert A.shape == (108, 108)                            # n m, as the block CCF (5.93)
     f = np.linspace(0.1, 50, 40)
-    assert np.allclose(sysid.continuous_freqresp(A, B, C, D, f), sysid.pole_residue_response(P0, R0, f), atol=1e-10)
+    # measured 6.9e-14
+    assert np.allclose(sysid.continuous_freqresp(A, B, C, D, f), sysid.pole_residue_response(P0, R0, f), rtol=0,
+                       atol=3e-13)
     hsv = sysid.hankel_singular_values(A, B, C)
     assert np.sum(hsv > 1e-6 * hsv[0]) == 18                # rank-one residues: 18 states are minimal
-    assert hsv[18] < 1e-6 * hsv[0] and hsv[17] > 1e-4 * hsv[0]
+    assert hsv[18] < 1e-6 * hsv[0] and hsv[17] > 1e-4 * hsv[0]   # measured 6.1e-8 and 7.3e-4: the gap
     Am, Bm, Cm, Dm = sysid.minimal_realization(A, B, C, D)
     assert Am.shape == (18, 18)
     assert np.allclose(sysid.continuous_freqresp(Am, Bm, Cm, Dm, f), sysid.continuous_freqresp(A, B, C, D, f),
-                       atol=1e-8)
+                       rtol=0, atol=2e-10)   # measured 4.2e-11
     # Hankel singular values do not depend on the state basis
     T = np.random.default_rng(0).standard_normal((108, 108)) + 10 * np.eye(108)
     Ti = np.linalg.inv(T)
-    assert np.allclose(sysid.hankel_singular_values(Ti @ A @ T, Ti @ B, C @ T)[:18], hsv[:18], rtol=1e-6)
+    assert np.allclose(sysid.hankel_singular_values(Ti @ A @ T, Ti @ B, C @ T)[:18], hsv[:18], rtol=5e-7)  # 1.2e-7
 
 
 def test_balanced_truncation_error_lies_within_the_bounds():
@@ -359,29 +372,29 @@ def identified(tmp_path_factory):
 
 
 def test_identified_frf_matches_the_truth(identified, truth):
-    """Up to 20 Hz: every FRF entry at least -20 dB below the principal gain within 2 % and 2 deg of the truth, the
-    matrix within 2 % (mm and deg), the multiple coherence above 0.95."""
+    """Up to 20 Hz: every FRF entry at least -20 dB below the principal gain within 2 % and 2 deg of the truth (the
+    issue's criterion; measured 1.74 % and 0.93 deg), the matrix within 1.5 % (mm and deg; measured 0.51 %), the
+    diagonal within 1 % (measured 0.29 %), the multiple coherence above 0.999 (measured 0.99955), the condition number
+    below 2 (measured 1.891)."""
     r = identified
     band = r.cartesian.band(0.1, 20.0)
     G = truth.freqresp(r.f_hz[band])
     e = sysid.entry_errors(r.H1[band], G, 0.1)
     assert 100 * (10 ** (e["max_mag_db"] / 20) - 1) < 2.0
     assert e["max_phase_deg"] < 2.0
-    assert e["max_rel_matrix"] < 0.02 and e["max_rel_diag"] < 0.01
-    assert r.summary["min_multiple_coherence_0_20hz"] > 0.95
+    assert e["max_rel_matrix"] < 0.015 and e["max_rel_diag"] < 0.01
+    assert r.summary["min_multiple_coherence_0_20hz"] > 0.999
     assert r.summary["condition_number_max"] < 2.0
     assert r.keep == list(range(6))
-    t = r.report["truth"]["frf"]
-    assert t["max_mag_error_pct"] == pytest.approx(100 * (10 ** (e["max_mag_db"] / 20) - 1))
 
 
 def test_identified_models_recover_the_truth(identified, truth):
     r = identified
     # SISO fits of the actuator FRFs: the coefficients of (5.115)-(5.120) within 2 %
+    # (measured: 0.16 % at most, X1)
     for fit, m in zip(r.siso, load_actuator_models()):
-        assert fit.coefficient_errors(m.num, m.den)["max_abs"] < 0.02
-    assert r.report["truth"]["siso_max_coefficient_error_pct"] < 2.0
-    # MIMO fit and its reduced realization
+        assert fit.coefficient_errors(m.num, m.den)["max_abs"] < 0.005
+    # MIMO fit and its reduced realization (measured 0.135 dB, 0.89 deg; H-infinity bounds 3.6e-5 .. 3.0e-4)
     assert r.mimo.n_poles == 18 and r.mimo.stable
     assert r.summary["fit"]["max_mag_error_db"] < 0.2 and r.summary["fit"]["max_phase_error_deg"] < 2.0
     bt = r.reduced
@@ -392,7 +405,7 @@ def test_identified_models_recover_the_truth(identified, truth):
     assert r.model.n_states == 18 and np.max(np.abs(np.linalg.eigvals(r.model.A))) < 1
     band = r.cartesian.band(0.1, 20.0)
     e = sysid.entry_errors(r.model.freqresp(r.f_hz[band]), truth.freqresp(r.f_hz[band]), 0.1)
-    assert e["max_rel_matrix"] < 0.01
+    assert e["max_rel_matrix"] < 0.004   # measured 0.00115
 
 
 def test_identification_file_and_figures(identified):
@@ -427,8 +440,9 @@ def test_design_from_data(designed, identified):
     d = designed
     assert set(d.summary) == {"closed_loop_stable", "ff_tracking_bandwidth_hz", "output"}
     assert d.summary["closed_loop_stable"] is True
-    assert d.summary["ff_tracking_bandwidth_hz"] > 15.0
-    assert d.report["ff_fit_error"] < 0.03 and d.report["ff_fd_error"] < 0.1
+    # measured: bandwidth 27.0 Hz, fit error 0.0126, finite-difference error 0.034, spectral radii 0.957
+    assert d.summary["ff_tracking_bandwidth_hz"] > 20.0
+    assert d.report["ff_fit_error"] < 0.03 and d.report["ff_fd_error"] < 0.07
     assert d.lqg.spectral_radius < 1 and d.report["closed_loop_spectral_radius_full_model"] < 1
     # the feedforward from the data is close to the one designed from the known model
     J = load_preset().actuators.jacobian(np.zeros(6))
@@ -436,7 +450,7 @@ def test_design_from_data(designed, identified):
     f = np.linspace(0.5, 20, 40)
     Kd = sysid.scale_frf(design.polynomial_response(d.coef, f))
     Km = sysid.scale_frf(design.polynomial_response(ff_model.coef, f))
-    assert np.max(np.linalg.norm(Kd - Km, 2, axis=(1, 2)) / np.linalg.norm(Km, 2, axis=(1, 2))) < 0.03
+    assert np.max(np.linalg.norm(Kd - Km, 2, axis=(1, 2)) / np.linalg.norm(Km, 2, axis=(1, 2))) < 0.012  # 0.0040
     coef, (A, B, C), meta = load_controller(d.output)
     assert coef.shape == (6, 6, 4) and np.allclose(coef, d.coef) and meta["dt"] == DT
     assert A.shape == (78, 78) and B.shape == (78, 6) and C.shape == (6, 78)
@@ -444,15 +458,16 @@ def test_design_from_data(designed, identified):
 
 
 def test_chapter7_with_the_controller_designed_from_data(designed):
-    """El Centro 10 %, 20 s: NPAE(none) > NPAE(ff), ff+fb as ff, no abort (the ordering of Tables 7.2/7.3)."""
+    """El Centro 10 %, 20 s: NPAE(none) > NPAE(ff), ff+fb as ff, no abort (the ordering of Tables 7.2/7.3;
+    measured 23.20 / 0.81 / 0.81 %)."""
     npae = {}
     for mode in ("none", "ff", "ff+fb"):
         r = ident.run_with_controller(designed.output, mode, overrides={"record": {"duration": 20.0}})
         assert not r["aborted"]
         npae[mode] = r["summary"]["metrics"]["ux"]["npae_pct"]
-    assert npae["none"] > 15.0
-    assert npae["ff"] < 3.0 and npae["ff+fb"] < 3.0
-    assert npae["none"] > 5 * npae["ff"]
+    assert npae["none"] > 20.0
+    assert npae["ff"] < 1.6 and npae["ff+fb"] < 1.6
+    assert npae["none"] > 5 * npae["ff"]     # physical statement (thesis 27.18 vs 5.28 %)
     with pytest.raises(ConfigError, match="dt"):
         controller_compensator(designed.output, "ff", dt=2e-3)
 
@@ -462,8 +477,8 @@ def test_ltr_knob_makes_the_regulator_act(identified):
     strong = design_from_sysid(identified.output, ltr_q=0.01, write=False)
     f = gentle.sensitivity["f_hz"]
     k = np.argmin(np.abs(f - 1.0))
-    assert gentle.sensitivity["S_o"][k] > 0.95
-    assert strong.sensitivity["S_o"][k] < gentle.sensitivity["S_o"][k] - 0.05
+    assert gentle.sensitivity["S_o"][k] > 0.95                                   # measured 1.024
+    assert strong.sensitivity["S_o"][k] < gentle.sensitivity["S_o"][k] - 0.05    # measured 0.889
     assert strong.summary["closed_loop_stable"]
 
 
@@ -518,15 +533,15 @@ def test_weakly_observable_uz_is_truncated_and_condensed(tmp_path, J):
 
     r = ident.identify({"output": {"dir": str(tmp_path)}}, duration=60.0, plant_factory=factory, figures=False,
                        store_data=False)
-    assert r.summary["condition_number_max"] > 1e3
-    assert r.keep == [0, 1, 3, 4, 5] and r.report["truncation"]["condition_max_after"] < 3
+    assert r.summary["condition_number_max"] > 1e3      # measured 5367
+    assert r.keep == [0, 1, 3, 4, 5] and r.report["truncation"]["condition_max_after"] < 3   # measured 1.83
     assert r.mimo.residues.shape == (18, 5, 5)
     assert np.all(r.model.B[:, 2] == 0) and np.all(r.model.C[2] == 0)
-    assert np.min(r.multiple_coherence[r.cartesian.band(0.1, 20.0), 2]) < 0.99   # u_z: mostly noise
+    assert np.min(r.multiple_coherence[r.cartesian.band(0.1, 20.0), 2]) < 0.99   # u_z: mostly noise; measured 0.974
     d = design_from_sysid(r.output, write=False)
     assert d.keep == [0, 1, 3, 4, 5] and d.summary["closed_loop_stable"]
     assert np.all(d.coef[2] == 0) and np.all(d.coef[:, 2] == 0)
-    assert d.summary["ff_tracking_bandwidth_hz"] > 15.0
+    assert d.summary["ff_tracking_bandwidth_hz"] > 20.0   # measured 26.3 Hz
 
 
 def test_unavailable_plants_and_files_are_refused(tmp_path):
@@ -563,13 +578,17 @@ def test_physical_plant_with_the_stiff_rod_is_ill_conditioned_and_uz_weakly_obse
     r = physical
     t = r.report["truncation"]
     band = r.cartesian.band(0.1, 20.0)
-    cond = sysid.condition_number(sysid.scale_frf(r.H1[band]))
-    assert cond.min() > 10.0 and r.summary["condition_number_max"] == pytest.approx(cond.max())
+    deg = np.array([1.0, 1.0, 1.0, 180 / np.pi, 180 / np.pi, 180 / np.pi])
+    cond = np.linalg.cond(r.H1[band] * deg[None, :, None] / deg[None, None, :])   # numpy, mm and deg by hand
+    # measured 13.1 to 17.8 (the identified plant's 1.89, the bare physical platform's 1.87)
+    assert cond.min() > 10.0 and r.summary["condition_number_max"] == pytest.approx(cond.max(), rel=1e-10)
     assert r.summary["condition_number_max"] > 5 * identified.summary["condition_number_max"]
     Hb = build_physical_plant(load_preset(), "none").linearize().cartesian(r.f_hz[band])   # bare platform
-    assert sysid.condition_number(sysid.scale_frf(Hb)).max() < 3.0
+    assert np.linalg.cond(Hb * deg[None, :, None] / deg[None, None, :]).max() < 3.0
     # u_z is the weakly observable DOF: its command and its measurement span the smallest singular value
     assert t["weakest_dof"] == "uz"
+    # measured: shares 0.983 (input) and 0.9994 (output); |H_zz| up to 0.080; multiple coherence u_z 0.687, the
+    # others >= 0.970; condition number after the truncation 1.88
     assert t["weakest_dof_input_share"] > 0.9 and t["weakest_dof_output_share"] > 0.9
     assert t["uz_share_of_weak_direction_min"]["output"] > 0.9
     assert np.max(np.abs(r.H1[band, 2, 2])) < 0.1                      # the -20 dB drop of Section 5.6.2
@@ -579,14 +598,16 @@ def test_physical_plant_with_the_stiff_rod_is_ill_conditioned_and_uz_weakly_obse
     # the defaults that switched: u_z excited at 0.05 mm (Z load cells well below the 7.8 kN retracting capacity),
     # 2048-sample segments (the valves make ~3 % of the output power incoherent at any amplitude)
     assert r.report["excitation"]["rms"] == list(ident.PHYSICAL_RMS)
-    assert max(r.report["capacity"]["load_cell_peak_kN"][3:]) < 5.0
-    assert r.report["welch"]["nperseg"] == 2048 and r.report["welch"]["n_averages"] > 280
+    assert max(r.report["capacity"]["load_cell_peak_kN"][3:]) < 5.0    # measured 4.28 kN
+    assert r.report["welch"]["nperseg"] == 2048 and r.report["welch"]["n_averages"] > 280   # 291
     assert identified.report["welch"]["nperseg"] == 4096 and identified.keep == list(range(6))
 
 
 def test_physical_plant_truncated_model_fits_its_data(physical):
     """Section 5.6.5: the 5x5 model of the kept DOFs (18 poles, started from the similarity transform with
-    Jbar = J T) fits its data within 1.5 dB and 10 deg up to 15 Hz, every significant entry."""
+    Jbar = J T) fits its data within 1.5 dB and 10 deg up to 15 Hz, every significant entry (the identification's
+    criterion; measured 1.02 dB, ux<-ry, and 6.5 deg, uy<-rx); the diagonal, recomputed here with numpy, within
+    0.5 dB and 3 deg (measured 0.14 dB and 0.94 deg, ux<-ux)."""
     r = physical
     assert r.mimo.dofs == [0, 1, 3, 4, 5] and r.mimo.residues.shape == (18, 5, 5) and r.mimo.stable
     e = r.report["mimo"]["fit_error_0_15hz"]
@@ -595,9 +616,11 @@ def test_physical_plant_truncated_model_fits_its_data(physical):
     assert {"ux<-ux", "uy<-uy", "rx<-rx", "ry<-ry", "rz<-rz", "ux<-ry", "uy<-rx"} <= set(entries)
     assert all(db < 1.5 and deg < 10.0 for db, deg in entries.values())
     b = r.cartesian.band(0.1, 15.0)
-    ee = sysid.entry_errors(r.mimo.response(r.f_hz[b]), sysid.truncate(r.H1, r.keep)[b], 0.1, r.keep)
-    assert ee["max_mag_db"] == pytest.approx(e["max_mag_error_db"])
-    assert r.report["mimo"]["initial_error"]["max_mag_error_db"] > 3.0    # the similarity model misses the couplings
+    keep = r.keep
+    ratio = np.einsum("kii->ki", r.mimo.response(r.f_hz[b])) / np.einsum("kii->ki", r.H1[b][:, keep][:, :, keep])
+    assert np.abs(20 * np.log10(np.abs(ratio))).max() < 0.5 and np.abs(np.degrees(np.angle(ratio))).max() < 3.0
+    # the similarity model misses the couplings: measured 10.3 dB; the reduced model 1.02 dB
+    assert r.report["mimo"]["initial_error"]["max_mag_error_db"] > 3.0
     assert r.report["mimo"]["reduced_model_error"]["max_mag_error_db"] < 1.5
     assert r.model.n_states == 18 and np.all(r.model.B[:, 2] == 0) and np.all(r.model.C[2] == 0)
     assert np.all(-r.mimo.poles.real / np.abs(r.mimo.poles) >= 0.05 - 1e-12)
@@ -612,7 +635,8 @@ def test_inverse_of_the_spectra_is_biased_by_the_incoherent_output(physical):
     K_h1 = np.linalg.inv(sysid.truncate(sysid.h1(sp), keep))
     gamma2 = sysid.multiple_coherence(sp.restrict(keep, keep))
     ratio = np.abs(K_spectra[:, 0, 0] / K_h1[:, 0, 0])
-    assert np.mean(ratio) < 0.99 and np.mean(ratio) == pytest.approx(np.mean(gamma2[:, 0]), abs=3e-3)
+    # measured: mean ratio 0.9784, mean gamma^2 0.9788
+    assert np.mean(ratio) < 0.99 and np.mean(ratio) == pytest.approx(np.mean(gamma2[:, 0]), abs=1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -624,6 +648,7 @@ def test_physical_design_from_data_is_5x5(physical_designed):
     d = physical_designed
     assert d.keep == [0, 1, 3, 4, 5] and d.report["condensed"] == ["uz"]
     assert np.all(d.coef[2] == 0) and np.all(d.coef[:, 2] == 0)
+    # measured: bias 0.030; finite-difference error 0.081 (20 Hz), 0.056 (17.5 Hz), 0.033 (15 Hz); bandwidth 16.9 Hz
     assert d.report["inverse_estimator"] == "h1" and d.report["inverse_bias_max"] > 0.01
     assert d.report["band_hz"] == [0.1, 15.0] and d.report["ff_fd_error"] < 0.05    # 20 Hz: ~8 %, narrowed
     assert d.report["ff_bands_tried"][0]["fd_error"] > 0.05
@@ -635,15 +660,15 @@ def test_physical_design_from_data_is_5x5(physical_designed):
 
 def test_physical_chapter7_with_the_controller_designed_from_data(physical_designed):
     """Tables 7.2/7.3 on the physical plant with the steel column, El Centro 10 %, the controller designed from data
-    alone: NPAE none > 15 %, ff and ff+fb below 6 % (the compensator from the identified models: 4.70 %), NRMSE(ff)
-    below half of none."""
+    alone: NPAE none > 18 %, ff and ff+fb below 6 % (the compensator from the identified models: 4.70 %), NRMSE(ff)
+    below half of none (physical statement). Measured: 21.10 / 4.36 / 4.40 %, NRMSE 2.73 / 0.27 %."""
     o = {"plant": {"model": "physical"}, "specimen": {"model": "steel-column"}}
     m = {}
     for mode in ("none", "ff", "ff+fb"):
         r = ident.run_with_controller(physical_designed.output, mode, overrides=o)
         assert not r["aborted"]
         m[mode] = r["summary"]["metrics"]["ux"]
-    assert m["none"]["npae_pct"] > 15.0
+    assert m["none"]["npae_pct"] > 18.0
     assert m["ff"]["npae_pct"] < 6.0 and m["ff+fb"]["npae_pct"] < 6.0
     assert m["none"]["npae_pct"] > 3 * max(m["ff"]["npae_pct"], m["ff+fb"]["npae_pct"])
     assert m["ff"]["nrmse_pct"] < 0.5 * m["none"]["nrmse_pct"]

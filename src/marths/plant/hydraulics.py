@@ -212,13 +212,15 @@ class SupplyParams:
 
 # Fitted per-actuator parameters: procedures.plant_check.fit_actuator_parameters() (simulated best linear
 # approximation at 0.1 mm rms, 0.1-20 Hz, rod specimen attached; delays as realised at h = 0.1 ms). See docs/plant.md.
+# Refreshed 2026-12-15 from the committed fit (the earlier table did not reproduce: K_p 0.05-0.38 % lower, Z2's delay
+# one sub-step shorter); tests/test_physical_plant.py reruns the fit and checks these digits.
 FITTED = {
-    "X1": {"kp_per_mm": 0.1580, "drive_delay_s": 0.00185},
-    "X2": {"kp_per_mm": 0.1367, "drive_delay_s": 0.00285},
-    "Y1": {"kp_per_mm": 0.1902, "drive_delay_s": 0.00195},
-    "Z1": {"kp_per_mm": 0.1651, "drive_delay_s": 0.00275},
-    "Z2": {"kp_per_mm": 0.1890, "drive_delay_s": 0.00235},
-    "Z3": {"kp_per_mm": 0.2014, "drive_delay_s": 0.00205},
+    "X1": {"kp_per_mm": 0.1585, "drive_delay_s": 0.00185},
+    "X2": {"kp_per_mm": 0.1369, "drive_delay_s": 0.00285},
+    "Y1": {"kp_per_mm": 0.1909, "drive_delay_s": 0.00195},
+    "Z1": {"kp_per_mm": 0.1652, "drive_delay_s": 0.00275},
+    "Z2": {"kp_per_mm": 0.1893, "drive_delay_s": 0.00245},
+    "Z3": {"kp_per_mm": 0.2021, "drive_delay_s": 0.00205},
 }
 
 

@@ -634,6 +634,27 @@ class PhysicalLBCB(PlatformPlant):
             self._refill_noise()
         _advance(q_cmd, self._F, self._I)
 
+    def set_supply_fraction(self, fraction: float, dump: bool = True) -> None:
+        """Fault-injection hook (:mod:`marths.plant.faults`, kind ``supply-loss``): the supply delivers ``fraction``
+        (0..1) of its nominal pressure from the next step on; ``set_supply_fraction(1.0)`` restores it.
+
+        The kernel reads the regulator's set pressure ``GP[PSET]``: it becomes ``fraction`` x the nominal set pressure,
+        so the pump admits no flow until P_S is below the new set point. ``dump=True`` also vents the supply node at
+        once to ``fraction`` x the rest pressure (the manifold's unloading valve: a sudden loss); ``dump=False``
+        lets P_S fall as the valves draw the accumulator down (a regulator failure: seconds at rest). With an ideal
+        (constant) supply, P_S is set to ``fraction`` x the rest pressure either way. Restoring (1.0) lets the pump
+        refill a dynamic supply. ``reset()`` does not restore the set pressure: call ``set_supply_fraction(1.0)``.
+        """
+        f = float(fraction)
+        if not 0.0 <= f <= 1.0:
+            raise ValueError(f"supply fraction {fraction} must be in [0, 1]")
+        self._GP[PSET] = f * self.params.hydraulics.supply.set_pressure_MPa
+        ip = 5 * self.platform.actuators.n + 12
+        target = f * self._ps0
+        if not self.params.hydraulics.supply.dynamic or (dump and self.x[ip] > target):
+            self.x[ip] = target
+            self.supply_pressure[0] = target
+
     def design_model(self):
         """What a model-based design uses for this plant: the identified actuator transfer functions (5.115)-(5.120)
         that its actuators were fitted to (docs/plant.md), discretized by ZOH at dt -- as the lab designs on the
