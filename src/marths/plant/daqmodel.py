@@ -323,6 +323,7 @@ class DAQPlant:
         self._delay = cat("delay").astype(np.int64)
         self._rbuf = np.zeros((int(self._delay.max(initial=0)) + 1, ntot))
         self._cbuf = np.zeros((int(self._cmd.delay.max(initial=0)) + 1, n_act))
+        self._chunk = _CHUNK
         self._noise = np.zeros((_CHUNK, ntot))
         self._tmp = [np.zeros((_CHUNK, g.n)) if g.gaussian else None for g in self._groups]
         self._q = np.zeros(n_act)
@@ -337,8 +338,20 @@ class DAQPlant:
 
     # ---- noise ---------------------------------------------------------------------------------------------------
 
+    def prepare(self, n_steps: int) -> None:
+        """The next run takes at most ``n_steps`` samples: draw all of their noise at reset (no step pays for it; the
+        same sequences as drawn in chunks), and let the inner plant prepare too."""
+        rows = max(_CHUNK, int(n_steps) + 2)
+        if rows != self._chunk:
+            self._chunk = rows
+            self._noise = np.zeros((rows, self._noise.shape[1]))
+            self._tmp = [np.zeros((rows, g.n)) if g.gaussian else None for g in self._groups]
+        fn = getattr(self.inner, "prepare", None)
+        if callable(fn):
+            fn(n_steps)
+
     def _refill(self) -> None:
-        self._valid = _CHUNK
+        self._valid = self._chunk
         for g, sl, tmp, rng in zip(self._groups, self._slices, self._tmp, self._rngs):
             if g.sequence is not None:
                 v = _fill_sequence(g.sequence, self._sample, self._noise, sl.start, g.cycle)
@@ -375,7 +388,7 @@ class DAQPlant:
         _command(q, self._cmd.lsb, self._cmd.lo, self._cmd.hi, self._cbuf, self._cpos, self._cmd.delay, self._q)
         inner = self.inner
         inner.step(self._q)
-        if self._row >= _CHUNK:
+        if self._row >= self._chunk:
             self._refill()
         if self._row >= self._valid:
             name = next(g[0] for g, grp in zip(GROUPS, self._groups) if grp.sequence is not None

@@ -417,6 +417,7 @@ class FaultPlant:
         self.inner.reset()
         inner = self.inner
         self._q[:] = 0.0
+        self._qin = self._q
         _readings(inner.lvdt, inner.sensors, inner.load_cells, self._out, self._T, self._M, self._H, 0, self.dt,
                   self.fault_active)
 
@@ -428,6 +429,7 @@ class FaultPlant:
             qin = self._q
         else:
             qin = q
+        self._qin = qin
         if k >= self._next_event:
             self._supply_events(k)
         inner = self.inner
@@ -479,7 +481,7 @@ class FaultPlant:
     @property
     def applied_command(self) -> np.ndarray:
         """The command the inner plant received at the last step (after the command faults)."""
-        return self._q
+        return self._qin
 
     # ---- companions ------------------------------------------------------------------------------------------------
 
@@ -506,10 +508,19 @@ class FaultPlant:
         return getattr(self.inner, "fk_failures", 0)
 
     def __getattr__(self, name):
-        # the inner plant's other attributes (pose, force, strokes, supply_pressure, platform, ...), read-only use
+        # the inner plants' other attributes (pose, force, strokes, supply_pressure, platform, ...), for reading;
+        # looked up through the chain of wrappers (.inner), e.g. a DAQPlant around the physical plant
         if name.startswith("_") or name == "inner":
             raise AttributeError(name)
-        return getattr(self.inner, name)
+        plant = self.__dict__.get("inner")
+        for _ in range(16):
+            if plant is None:
+                break
+            try:
+                return getattr(plant, name)
+            except AttributeError:
+                plant = getattr(plant, "inner", None)
+        raise AttributeError(f"'{type(self).__name__}' object (and the plants inside it) has no attribute '{name}'")
 
 
 # --------------------------------------------------------------------------------------------------------------------

@@ -146,8 +146,14 @@ class VirtualLBCB(PlatformPlant):
         self.reset()
 
     def _refill_noise(self):
-        self._noise = self._rng.standard_normal((_NOISE_CHUNK, 2 * self.platform.actuators.n + self.platform.sensors.n))
+        rows = getattr(self, "_chunk", _NOISE_CHUNK)
+        self._noise = self._rng.standard_normal((rows, 2 * self.platform.actuators.n + self.platform.sensors.n))
         self._k = 0
+
+    def prepare(self, n_steps: int) -> None:
+        """The next run takes at most ``n_steps`` samples: draw all of their noise at reset, so that no step pays for
+        it (the same sequence as drawn in chunks: the generator fills rows in order)."""
+        self._chunk = max(_NOISE_CHUNK, int(n_steps) + 2)
 
     def reset(self) -> None:
         """Home pose, actuators at rest, noise generator re-seeded, first measurement taken."""
@@ -159,7 +165,7 @@ class VirtualLBCB(PlatformPlant):
         self._take_measurement()
 
     def _take_measurement(self):
-        if self._k >= _NOISE_CHUNK:
+        if self._k >= self._noise.shape[0]:
             self._refill_noise()
         _measure(self.pose, self.strokes, self._a_act, self._b_act, self._a_s, self._b_s, self._L0_s, self.K,
                  self._noise[self._k], self._sig, self.lvdt, self.sensors, self.load_cells, self._J, self._qs,
@@ -222,6 +228,11 @@ class SensorGainPlant:
     def monitors(self):
         fn = getattr(self.inner, "monitors", None)
         return fn() if callable(fn) else {}
+
+    def prepare(self, n_steps: int) -> None:
+        fn = getattr(self.inner, "prepare", None)
+        if callable(fn):
+            fn(n_steps)
 
     def lti(self):
         """The inner plant's LTI description (the sensor gains act on the external sensors, not on the strokes)."""

@@ -13,8 +13,10 @@ The output of :func:`inspect` is one JSON-serialisable object, described by the 
 
 Status (run records only; None for the other kinds):
 
-* the root attribute ``status`` when the file has one (streamed records: "running" while running, then
-  "completed" or "aborted"); "running" reads as "incomplete";
+* the root attribute ``status`` when the file has one (streamed records, :class:`marths.store.stream.RunStream`:
+  "running" while running, then "completed" or "aborted", the reason ``info["abort_reason"]`` or the root attribute
+  ``reason``); "running" reads as "incomplete", with the samples every channel holds (a file whose SWMR writer is
+  still running or was killed is opened for SWMR reading, :func:`marths.store.run.open_readable`);
 * else ``info["aborted"]``: "aborted" (``reason`` = ``info["abort_reason"]``) or "completed";
 * "incomplete" when ``info`` has no "aborted" key (a streamed record cut short), or holds fewer samples than the
   steps ``info`` says the run took.
@@ -37,6 +39,7 @@ import numpy as np
 from ..errors import ConfigError
 from .common import (_HDF5_SIGNATURE, KIND_CALIBRATION, KIND_CONTROLLER, KIND_RUN, KIND_SYSID, KINDS,
                             _h5_kind, _json_kind, jsonable)
+from .run import open_readable, readable_rows
 
 __all__ = ["inspect", "format_inspect", "read_record", "file_kind", "record_title", "LEGACY_COLUMNS", "SHORT_KINDS"]
 
@@ -102,7 +105,7 @@ def file_kind(path) -> str:
         raise _not_marths(path, "the file is empty")
     if head == _HDF5_SIGNATURE:
         try:
-            with h5py.File(path, "r") as h5:
+            with open_readable(path) as h5:
                 found = _h5_kind(h5)
         except OSError:
             raise _not_marths(path, "an HDF5 file that cannot be opened (damaged or truncated)") from None
@@ -259,6 +262,7 @@ def _run_attrs(h5, warnings: list) -> dict:
             "metrics": _attr_json(h5.attrs, "metrics", warnings) or {},
             "info": _attr_json(h5.attrs, "info", warnings),
             "status_attr": _attr_str(h5.attrs, "status"),
+            "reason_attr": _attr_str(h5.attrs, "reason"),
             "version": _attr_str(h5.attrs, "marths_version")}
 
 
@@ -269,6 +273,9 @@ def _channels_of(h5, warnings: list) -> dict:
 
 
 def _samples(h5, channels: dict) -> int:
+    n = readable_rows(h5)    # a streamed record cut short: the rows every channel holds
+    if n is not None:
+        return n
     if "time" in h5:
         return int(h5["time"].shape[0])
     rows = [c["shape"][0] for n, c in channels.items() if c["shape"]]
@@ -284,7 +291,7 @@ def _run_status(attrs: dict, samples: int) -> tuple:
             return "incomplete", ("the record has no final status (status = 'running'): still being written, or "
                                   "cut short")
         if st_l == "aborted":
-            reason = _get(info, "abort_reason") or "aborted (no reason recorded)"
+            reason = _get(info, "abort_reason") or attrs.get("reason_attr") or "aborted (no reason recorded)"
             return "aborted", str(reason)
         if st_l == "completed":
             return "completed", None
@@ -464,14 +471,15 @@ def read_record(path) -> dict:
         k = KINDS[kind]
         raise ConfigError(f"'{path}' is a marths {k.label}, not a run record")
     warnings: list = []
-    with h5py.File(path, "r") as h5:
+    with open_readable(path) as h5:
         attrs = _run_attrs(h5, warnings)
         channels = _channels_of(h5, warnings)
         data = {}
+        rows = readable_rows(h5)
         for name, ds in h5.items():
             if not isinstance(ds, h5py.Dataset):
                 continue
-            arr = ds[()]
+            arr = ds[()] if rows is None else ds[:rows]
             if name == "time":
                 arr = np.asarray(arr, float).reshape(-1)
             elif np.ndim(arr) < 2:
@@ -651,7 +659,7 @@ def inspect(path) -> dict:
         _inspect_calibration(path, out, warnings)
     else:
         try:
-            with h5py.File(path, "r") as h5:
+            with open_readable(path) as h5:
                 {KIND_RUN: _inspect_run, KIND_SYSID: _inspect_sysid,
                  KIND_CONTROLLER: _inspect_controller}[kind](path, h5, out, warnings)
         except OSError as exc:
