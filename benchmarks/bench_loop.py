@@ -5,7 +5,11 @@ plant, substructure) and the real-time factor, the median over ``--repeat`` runs
 prints the median cost of each block called alone, to show where the time goes.
 
     python benchmarks/bench_loop.py [--setup platform|actuators|coupler2] [--rate HZ] [--repeat 5] [--duration 30]
-                                    [--json out.json]
+                                    [--realtime] [--json out.json]
+
+``--realtime`` paces the loop against the wall clock with the real-time settings the system permits (SCHED_FIFO,
+locked memory, the last CPU; notes where refused) and prints, per run, the deadline misses (count and longest run),
+the lateness and compute percentiles and the closest and widest spacing of consecutive plant steps.
 
 ``--setup platform`` (default) is the Chapter 7 test (six-actuator LBCB, ff+fb, 1 kHz); ``actuators`` is
 examples/uniaxial.toml (one actuator, LTI plant with its DAQ, PI + phase lead; the benchmark's 4096 Hz by default);
@@ -33,8 +37,13 @@ CONFIGS = {"platform": None, "actuators": EXAMPLES / "uniaxial.toml", "coupler2"
 
 
 def one_run(cfg):
+    from marths.loop.executive import policy_from_config
+    from marths.procedures.hybrid_test import realtime_request
+
     b = build(cfg)
-    loop = HybridLoop(b.substructure, b.compensator, b.setup, b.plant, b.ground_accel, cfg["loop"]["dt"])
+    loop = HybridLoop(b.substructure, b.compensator, b.setup, b.plant, b.ground_accel, cfg["loop"]["dt"],
+                      pace=cfg["loop"]["pace"], policy=policy_from_config(cfg, b.setup),
+                      realtime=realtime_request(cfg))
     res = loop.run()
     assert not res.aborted, res.abort_reason
     return res.timing(cfg["loop"]["dt"]), b
@@ -73,21 +82,37 @@ def main():
     ap.add_argument("--rate", type=float, help="loop rate, Hz (default: the configuration's)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--realtime", action="store_true", help="pace against the wall clock with the real-time "
+                    "settings the system permits, and print the deadline figures")
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args()
     over = {"record": {"duration": args.duration}}
+    if args.realtime:
+        over["loop"] = {"pace": True, "realtime": True}
     if args.rate:
-        over["loop"] = {"dt": 1.0 / args.rate}
+        over.setdefault("loop", {})["dt"] = 1.0 / args.rate
     src = CONFIGS[args.setup]
     cfg = load_config(src, over)
-    one_run(load_config(src, {**over, "record": {"duration": 0.5}}))  # warm up (numba compile / cache load)
+    one_run(load_config(src, {**over, "record": {"duration": 0.5}, "loop": {**over.get("loop", {}), "pace": False,
+                                                                             "realtime": False}}))  # warm up
     runs = []
     for i in range(args.repeat):
         t, b = one_run(cfg)
         runs.append(t)
         print(f"  run {i + 1}: median {t['step_us_median']:.1f} us, p99 {t['step_us_p99']:.1f} us, "
               f"real-time factor {t['realtime_factor']:.1f}")
-    res = {k: statistics.median(r[k] for r in runs) for k in ("step_us_median", "step_us_p99", "realtime_factor")}
+        if args.realtime:
+            print(f"         deadline misses {t['deadline_misses']} (longest run {t['longest_miss_run']}), lateness "
+                  f"p50/p99/max {t['lateness_us_p50']:.1f}/{t['lateness_us_p99']:.1f}/{t['lateness_us_max']:.1f} "
+                  f"us, compute p50/p99/p99.9/max {t['compute_us_p50']:.1f}/{t['compute_us_p99']:.1f}/"
+                  f"{t['compute_us_p999']:.1f}/{t['compute_us_max']:.1f} us, plant-step spacing min/max "
+                  f"{t['step_gap_us_min']:.1f}/{t['step_gap_us_max']:.1f} us" + (f"; notes: {t['notes']}"
+                                                                                 if t.get("notes") else ""))
+    keys = ["step_us_median", "step_us_p99", "realtime_factor"]
+    if args.realtime:
+        keys += ["deadline_misses", "longest_miss_run", "lateness_us_p99", "lateness_us_max", "compute_us_p99",
+                 "compute_us_p999", "compute_us_max", "step_gap_us_min", "step_gap_us_max", "jitter_us_p99"]
+    res = {k: statistics.median(r[k] for r in runs) for k in keys}
     blocks = block_costs(b)
     dt = cfg["loop"]["dt"]
     period_us = 1e6 * dt
@@ -95,6 +120,11 @@ def main():
           f"compensation), {args.duration:g} s of El Centro 10 %, {1 / dt:g} Hz, median of {args.repeat} runs:")
     print(f"  step median {res['step_us_median']:.1f} us   p99 {res['step_us_p99']:.1f} us   "
           f"real-time factor {res['realtime_factor']:.1f}   (period {period_us:.1f} us)")
+    if args.realtime:
+        print(f"  paced: misses {res['deadline_misses']:g} (longest run {res['longest_miss_run']:g}), lateness p99 "
+              f"{res['lateness_us_p99']:.1f} us, compute p99.9 {res['compute_us_p999']:.1f} us "
+              f"({100 * res['compute_us_p999'] / period_us:.1f} % of the period), plant steps at least "
+              f"{res['step_gap_us_min']:.1f} us apart")
     print("blocks alone (median us per call):")
     for k, v in blocks.items():
         print(f"  {k:<45} {v:6.2f}")

@@ -85,7 +85,7 @@ def test_the_loop_ran_every_step_with_channels_sized_from_the_declarations(doc):
               "actuator_stroke": 1, "sensor_stroke": 1, "load_cell": 1, "restoring_force": 1,
               "substructure_state": 2, "servo_error": 1}
     for name, w in widths.items():
-        assert res.data[name].shape == ((n,) if name == "time" else (n, w)), name
+        assert res.test_data[name].shape == ((n,) if name == "time" else (n, w)), name
     assert res.channels["target"].units == ("rad",) and res.channels["restoring_force"].units == ("kN mm",)
     assert res.channels["substructure_state"].columns == ("theta", "theta_prev")
 
@@ -97,11 +97,11 @@ def test_the_recorded_command_is_the_compensators_law(doc):
     t_lead, t_f, kp = TAU_A + DT / 2, 0.002, 0.5
     assert (comp.t_lead, comp.t_f, comp.kp) == pytest.approx((t_lead, t_f, kp), rel=1e-12)
     lead = control.sample_system(control.tf([t_lead + t_f, 1.0], [t_f, 1.0]), DT, method="tustin")
-    r, y, u = res.data["target"][:, 0], res.data["measured"][:, 0], res.data["command"][:, 0]
+    r, y, u = res.test_data["target"][:, 0], res.test_data["measured"][:, 0], res.test_data["command"][:, 0]
     expected = signal.lfilter(lead.num[0][0], lead.den[0][0], r) + kp * (r - y)
     assert np.abs(u - expected).max() < 1e-13 * np.abs(u).max()
     # kp = 0, t_lead = 0 is u = r to the last bit
-    assert np.array_equal(doc["res_none"].data["command"], doc["res_none"].data["target"])
+    assert np.array_equal(doc["res_none"].test_data["command"], doc["res_none"].test_data["target"])
 
 
 def _reference(t, ag):
@@ -116,14 +116,14 @@ def test_the_compensated_hybrid_test_reproduces_the_reference_structure(doc):
     peaks within 0.003 %. Without compensation the actuator's 8.5 ms lag acts as negative damping: measured peak
     +12.7 %, RMS difference 8.4 % of the peak."""
     res, res_none = doc["res"], doc["res_none"]
-    t, ag = res.data["time"], res.data["ground_accel"][:, 0]
+    t, ag = res.test_data["time"], res.test_data["ground_accel"][:, 0]
     ref = _reference(t, ag)
     peak = np.abs(ref).max()
     assert 0.008 < peak < 0.012                                   # rad: about 0.6 deg at 10 % of El Centro
-    theta = res.data["target"][:, 0]
+    theta = res.test_data["target"][:, 0]
     assert np.sqrt(np.mean((theta - ref) ** 2)) < 0.005 * peak
     assert np.abs(theta).max() == pytest.approx(peak, rel=1e-4)
-    theta0 = res_none.data["target"][:, 0]
+    theta0 = res_none.test_data["target"][:, 0]
     assert np.abs(theta0).max() > 1.06 * peak
     assert np.sqrt(np.mean((theta0 - ref) ** 2)) > 0.03 * peak
 
@@ -220,7 +220,7 @@ def test_the_plugin_runs_from_toml_is_listed_and_validated(doc):
     assert r.summary["compensation"] == "plead" and r.design["plead"] == {"kp": 0.5, "t_lead_s": 0.0084577472,
                                                                           "t_f_s": 0.002}
     lead = control.sample_system(control.tf([0.0084577472 + 0.002, 1.0], [0.002, 1.0]), DT, method="tustin")
-    rr, y, u = r.data["target"][:, 0], r.data["measured"][:, 0], r.data["command"][:, 0]
+    rr, y, u = r.test_data["target"][:, 0], r.test_data["measured"][:, 0], r.test_data["command"][:, 0]
     expected = signal.lfilter(lead.num[0][0], lead.den[0][0], rr) + 0.5 * (rr - y)
     assert np.abs(u - expected).max() < 1e-13 * np.abs(u).max()
     assert "#     plead             " + doc["PLEAD_DOC"] in doc["listing"]

@@ -114,10 +114,11 @@ def test_a_one_actuator_test_from_marths_classes_runs_and_records_2d_channels():
     res = HybridLoop(sub, comp, setup, plant, ag, dt).run()
     assert not res.aborted, res.abort_reason
     n = len(ag)
-    assert res.steps == n
+    assert res.steps == n and res.samples >= n          # the test, then the ramp to rest
     for name in ("target", "command", "measured", "actuator_command", "load_cell", "restoring_force",
                  "ground_accel"):
-        assert res.data[name].shape == (n, 1), name
+        assert res.data[name].shape == (res.samples, 1), name
+        assert res.test_data[name].shape == (n, 1), name
     assert res.channels["load_cell"].columns == plant.load_cell_channels.names and res.channels["target"].columns == ("x",)
     # the actuator follows its first-order model (20 Hz) behind the command: lag, not gain
     q, s = res.data["actuator_command"][:, 0], res.data["actuator_stroke"][:, 0]
@@ -173,8 +174,10 @@ def test_a_plugin_compensator_is_selected_from_toml_and_recorded(tmp_path, plugi
     assert r.design["kp"] == 0.8
     rec = read_run(r.output)
     assert rec["info"]["blocks"]["compensator"]["class"].endswith("test_framework.Proportional")
-    # the command it recorded is its law: u = r + 0.8 (r - y)
-    d = rec["data"]
+    # the command it recorded is its law: u = r + 0.8 (r - y), on the rows of the test (not the ramp after it)
+    from marths.procedures.hybrid_test import rows_of_test
+
+    d = rows_of_test(rec["data"])
     assert np.allclose(d["command"], d["target"] + 0.8 * (d["target"] - d["measured"]), rtol=0, atol=1e-12)
     assert "test-proportional" in marths.config.describe()
     with pytest.raises(ConfigError, match=r"compensation.test-proportional.kp = 20 is out of range \[0, 10\]"):
@@ -230,7 +233,7 @@ def test_two_ground_components_reach_the_substructure(tmp_path):
             "compensation": {"mode": "ff"}, "output": {"dir": str(tmp_path), "figures": False}}
     r = marths.run(overrides=over)
     assert not r.aborted, r.abort_reason
-    ag = r.data["ground_accel"]
+    ag = r.test_data["ground_accel"]
     assert ag.shape == (2001, 2) and r.channels["ground_accel"].columns == ("ag_x", "ag_y")
     assert np.array_equal(ag[:, 0], prepare_record(load_record("elc"), 1e-3, 0.1, 2.0))
     assert np.array_equal(ag[:, 1], prepare_record(load_record("nor"), 1e-3, 0.05, 2.0))

@@ -50,7 +50,8 @@ def files(tmp_path_factory):
         return marths.run(overrides=over)
 
     out["ok"] = run("ok", record={"duration": 2.0})
-    out["aborted"] = run("aborted", record={"scale": 5.0, "duration": 10.0}, compensation={"mode": "none"})
+    out["aborted"] = run("aborted", record={"scale": 5.0, "duration": 10.0}, compensation={"mode": "none"},
+                         interlocks={"velocity": "continue", "force": "continue"})   # the stroke interlock, not the velocity one
     out["steel"] = run("steel", plant={"model": "physical"}, specimen={"model": "steel-column"},
                        record={"scale": 0.2, "duration": 5.0})
     out["lti"] = run("lti", setup={"kind": "actuators"},
@@ -144,8 +145,8 @@ def test_inspect_of_a_completed_run(files):
     d = inspect(r.output)
     t = r.data["time"]
     assert d["status"] == "completed" and d["reason"] is None
-    assert d["samples"] == len(t) == 2001
-    assert d["duration_s"] == pytest.approx(t[-1] - t[0]) == pytest.approx(2.0)
+    assert d["samples"] == len(t) and d["run"]["steps"] == 2001      # the test's steps, then the ramp to rest
+    assert d["duration_s"] == pytest.approx(t[-1] - t[0])
     with h5py.File(r.output) as h5:
         datasets = {n: ds for n, ds in h5.items() if isinstance(ds, h5py.Dataset)}
         assert set(d["channels"]) == set(datasets)
@@ -163,7 +164,7 @@ def test_inspect_of_a_completed_run(files):
     assert d["run"]["active_dofs"] == ["ux"] and d["run"]["steps"] == 2001 and d["run"]["layout"] == "current"
     assert sorted(d["figures"]) == sorted(str(p) for p in r.figures)
     text = format_inspect(d)
-    for s in ("run record", "status: completed", "samples: 2001 (2 s)", "measured", "mm, rad",
+    for s in ("run record", "status: completed", f"samples: {len(t)} (", "measured", "mm, rad",
               "ux, uy, uz, rx, ry, rz", "npae_pct", "ff+fb", "elcentro_1940_ns_10pct_ff_fb_ssp.png"):
         assert s in text, s
 
@@ -187,7 +188,7 @@ def test_inspect_of_the_physical_plant_and_the_lti_runs(files):
     assert d["run"]["plant"]["specimen_work"] > 0
     d = inspect(files["lti"].output)
     assert (d["config"]["setup"], d["config"]["plant"], d["config"]["specimen"]) == ("actuators", "lti", "none")
-    assert d["samples"] == 20001 and d["channels"]["measured"]["columns"] == ["x"]
+    assert d["samples"] == len(files["lti"].data["time"]) and d["channels"]["measured"]["columns"] == ["x"]
 
 
 def test_inspect_of_the_identification_its_controller_and_a_calibration(files):
@@ -235,6 +236,8 @@ def test_a_streamed_record_without_final_status_is_incomplete(files, tmp_path, s
 
     no_status = _copy(src, tmp_path / "cut.h5")
     _edit_info(no_status, lambda i: i.pop("aborted"))
+    with h5py.File(no_status, "r+") as h5:         # a record of the time before streamed records had a status
+        del h5.attrs["status"]
     d = inspect(no_status)
     assert d["status"] == "incomplete" and "aborted" in d["reason"]
 
@@ -249,7 +252,7 @@ def test_a_streamed_record_without_final_status_is_incomplete(files, tmp_path, s
         assert d["reason"] == ("stopped by the operator" if want == "aborted" else None)
 
     short = _copy(src, tmp_path / "short.h5")  # info says 2001 steps, the file holds 2000 samples
-    _edit_info(short, lambda i: i.update(steps=2002))
+    _edit_info(short, lambda i: i.update(samples=i["samples"] + 1))
     assert inspect(short)["status"] == "incomplete"
 
 
@@ -259,12 +262,13 @@ def test_a_run_of_the_first_layout_is_read(files, tmp_path, schema):
     schema.validate(d)
     assert d["kind"] == "run" and d["status"] == "completed" and d["version"] == "0.0.1"
     assert d["run"]["layout"] == "legacy" and d["run"]["active_dofs"] == ["ux"]
-    assert d["samples"] == 2001 and d["duration_s"] == pytest.approx(2.0)
+    n = len(files["ok"].data["time"])
+    assert d["samples"] == n and d["duration_s"] == pytest.approx((n - 1) * 1e-3)
     for name in ("target", "restoring_force", "ground_accel", "load_cell"):
         assert d["channels"][name]["columns"] == LEGACY_COLUMNS[name][0]
         assert d["channels"][name]["units"] == LEGACY_COLUMNS[name][1]
     rec = read_record(old)
-    assert rec["data"]["ground_accel"].shape == (2001, 1) and rec["data"]["time"].shape == (2001,)
+    assert rec["data"]["ground_accel"].shape == (n, 1) and rec["data"]["time"].shape == (n,)
     for kind in ("time", "ssp", "hysteresis", "error"):
         (p,) = plot_record(old, kind)
         assert p.is_file() and p.name == f"old_run_{kind}_ux.png"
@@ -383,7 +387,9 @@ def test_hysteresis_of_the_steel_column_encloses_the_dissipated_energy(files, tm
     # the same energy the plant integrated for the specimen, over its six DOFs
     total = sum(loop_energy(u[:, j], f[:, j]) for j in range(6))
     assert total == pytest.approx(rec["info"]["plant"]["specimen_work"], rel=0.02)
-    lin = read_record(linear.output)["data"]
+    from marths.procedures.hybrid_test import rows_of_test
+
+    lin = rows_of_test(read_record(linear.output)["data"])  # the test's rows: the ramp to rest after it is no loop
     Wl = loop_energy(lin["plant_pose"][:, 0], lin["specimen_force"][:, 0])
     assert abs(Wl) / (np.max(np.abs(lin["plant_pose"][:, 0])) * np.max(np.abs(lin["specimen_force"][:, 0]))) < 0.02
     # reusable by the run procedure: RunResult.channels are Channel objects

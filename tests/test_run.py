@@ -122,7 +122,8 @@ def test_hybrid_response_matches_the_reference_structure(elcentro10):
 def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
     r = elcentro10["ff+fb"]
     rec = read_run(r.output)
-    n = r.summary["steps"]
+    n = r.summary["samples"]          # the test's 53741 steps, then the ramp to rest
+    assert r.summary["steps"] == 53741 and n > 53741
     assert set(rec["data"]) == set(r.channels) | {"time"}
     assert "supply_pressure" not in rec["data"] and "actuator_flow" not in rec["data"]  # physical plant only
     assert rec["data"]["time"].shape == (n,)
@@ -148,13 +149,21 @@ def test_record_file_holds_every_channel_and_the_run_description(elcentro10):
 
 
 def test_stroke_interlock_stops_the_run_and_keeps_the_samples(tmp_path):
-    r = quick(tmp_path, record={"scale": 5.0, "duration": 10.0}, compensation={"mode": "none"})
+    """A command beyond the stroke range trips the stroke interlock (the velocity interlock, which would trip first
+    at 5 x El Centro, is off here): the bad command is never sent, the commands ramp to rest inside the range, and
+    the record keeps every sample before the trip and the ramp after it."""
+    r = quick(tmp_path, record={"scale": 5.0, "duration": 10.0}, compensation={"mode": "none"},
+              interlocks={"velocity": "continue", "force": "continue"})
     assert r.aborted and "actuator" in r.abort_reason and "outside its limits" in r.abort_reason
+    assert r.summary["executive"]["interlock"] == "stroke"
     n = r.summary["steps"]
     assert 0 < n < 10001
     rec = read_run(r.output)
-    assert rec["data"]["time"].shape == (n,) and rec["info"]["aborted"] is True
-    assert np.all(np.abs(rec["data"]["actuator_command"]) <= 50.8)
+    assert rec["data"]["time"].shape == (r.summary["samples"],) and r.summary["samples"] > n
+    assert rec["info"]["aborted"] is True and rec["info"]["executive"]["state"] == "aborted"
+    lim = np.asarray(r.blocks.setup.stroke_limits)
+    q = rec["data"]["actuator_command"]
+    assert np.all((q >= lim[:, 0]) & (q <= lim[:, 1]))             # never beyond the range
 
 
 def test_nan_from_a_sensor_stops_the_run_and_names_the_channel(tmp_path):
@@ -182,8 +191,10 @@ def test_nan_from_a_sensor_stops_the_run_and_names_the_channel(tmp_path):
                       cfg["loop"]["dt"], blocks.platform.actuators.stroke_range)
     res = loop.run()
     assert res.aborted and f"sensors channel {plant.sensor_channels.names[3]}" in res.abort_reason
-    assert res.steps == 500 and res.data["measured"].shape == (500, 6)
-    assert np.isfinite(res.data["measured"]).all()
+    assert res.interlock == "non-finite" and res.state == "aborted"
+    assert res.steps == 500 and res.test_data["measured"].shape == (500, 6)
+    assert np.isfinite(res.test_data["measured"]).all()              # every sample before the bad one is kept
+    assert np.isfinite(res.data["actuator_command"]).all()           # the NaN never reached a command
 
 
 def test_same_seed_same_run(tmp_path):
@@ -205,8 +216,8 @@ def test_python_api_summary_has_the_cli_json_shape(elcentro10):
 def test_ground_motion_fed_to_the_loop_is_the_scaled_record(elcentro10):
     r = elcentro10["none"]
     ag = prepare_record(load_record("elcentro_1940_ns"), 0.001, 0.1)
-    assert r.data["ground_accel"].shape == (len(ag), 1)
-    assert np.array_equal(r.data["ground_accel"][:, 0], ag)
+    assert r.test_data["ground_accel"].shape == (len(ag), 1)
+    assert np.array_equal(r.test_data["ground_accel"][:, 0], ag)
 
 
 def test_calibration_file_corrects_the_rig_it_was_measured_on(tmp_path):

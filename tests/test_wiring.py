@@ -35,8 +35,9 @@ def test_chapter7_loop_runs_with_any_integrator(tmp_path, integrator):
 def test_shear_building_hybrid_records_every_floor(tmp_path):
     r = marths.run(overrides={"structure": {"model": "shear-building", "stories": 4, "integrator": "kr-alpha"},
                               "record": {"duration": 3.0}, "output": {"dir": str(tmp_path), "figures": False}})
-    assert not r.aborted and r.data["substructure_state"].shape == (3001, 8)
-    assert np.allclose(r.data["target"][:, 0], r.data["substructure_state"][:, 0])  # floor 1 drives u_x
+    d = r.test_data
+    assert not r.aborted and d["substructure_state"].shape == (3001, 8)
+    assert np.allclose(d["target"][:, 0], d["substructure_state"][:, 0])  # floor 1 drives u_x
 
 
 def _shear_building_reference(ag, dt, n=3, m=0.019, k=3.0, zeta=0.05):

@@ -159,6 +159,9 @@ def _overrides(args) -> dict:
         put("output", "figures", False)
     if getattr(args, "pace", False):
         put("loop", "pace", True)
+    if getattr(args, "realtime", False):
+        put("loop", "pace", True)
+        put("loop", "realtime", True)
     put("plant", "model", getattr(args, "plant", None))
     put("specimen", "model", getattr(args, "specimen", None))
     put("structure", "integrator", getattr(args, "integrator", None))
@@ -239,7 +242,13 @@ def _print_table(result) -> None:
     print(f"  loop step: median {_fmt(t['step_us_median'], '.1f')} us, p99 {_fmt(t['step_us_p99'], '.1f')} us, "
           f"real-time factor {_fmt(t['realtime_factor'], '.1f')}")
     if "deadline_misses" in t:
-        print(f"  paced against the wall clock: {t['deadline_misses']} deadlines missed")
+        print(f"  paced against the wall clock: {t['deadline_misses']} deadlines missed (longest run "
+              f"{t.get('longest_miss_run')}), lateness p99 {_fmt(t.get('lateness_us_p99'), '.1f')} us, compute "
+              f"p99.9 {_fmt(t.get('compute_us_p999'), '.1f')} us of the {1e6 * s['dt']:g} us period")
+    ex = s.get("executive", {})
+    if ex.get("interlock"):
+        print(f"  executive: {ex.get('state')} ({ex.get('interlock')}); states: "
+              + " -> ".join([ex["trail"][0]["from"]] + [t["to"] for t in ex.get("trail", [])]))
     if result.aborted:
         print(f"  ABORTED: {result.abort_reason} (the record keeps the {s['steps']} samples taken)")
     if s["output"]:
@@ -748,7 +757,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "plant)")
     r.add_argument("--integrator", help="integration scheme of the numerical substructure (default rk4; "
                    "'marths simulate --integrator list')")
-    r.add_argument("--pace", action="store_true", help="pace the loop against the wall clock")
+    r.add_argument("--pace", action="store_true", help="pace the loop against the wall clock (each step at its "
+                   "deadline, re-based after a miss)")
+    r.add_argument("--realtime", action="store_true", help="--pace with the real-time settings the system permits "
+                   "(SCHED_FIFO, locked memory, a CPU of its own; docs/realtime.md)")
     _writes(r, "the record and the figures")
     r.set_defaults(func=cmd_run)
 

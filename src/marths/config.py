@@ -18,6 +18,8 @@ from .errors import ConfigError
 
 INF = math.inf
 
+ACTION_CHOICES = ("continue", "hold", "abort")
+
 #: notes for the user collected while validating (old spellings accepted); the command line prints them
 NOTES: list[str] = []
 
@@ -92,6 +94,59 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pace": Key("bool", False, "pace the loop against the wall clock (hard real time) instead of running "
                     "as fast as possible"),
         "seed": Key("int", 0, "seed of the virtual plant's noise (repeatable runs)", 0, 2**32 - 1),
+        "realtime": Key("bool", False, "real-time settings where the system permits them (notes where not): SCHED_FIFO "
+                        "priority 50, locked memory, the last CPU; with pace (marths run --realtime)"),
+        "cpu": Key("int", None, "pin the loop to this CPU (refused with a line when not permitted)", 0, 4096,
+                   optional=True),
+        "priority": Key("int", None, "SCHED_FIFO priority of the loop, 1-99 (refused with a line when not "
+                        "permitted)", 1, 99, optional=True),
+        "lock_memory": Key("bool", False, "lock the process's memory (mlockall; refused with a line when not "
+                           "permitted)"),
+        "stream": Key("bool", True, "stream the record to its file while the test runs (crash-safe, readable "
+                      "meanwhile); false: write it at the end"),
+        "flush_s": Key("float", 1.0, "longest time between two flushes of the streamed record, s", 0.01, 60.0),
+    },
+    "interlocks": {
+        "stroke": Key("str", "abort", "action of the stroke interlock (a command outside the stroke range)",
+                      choices=ACTION_CHOICES),
+        "velocity": Key("str", "abort", "action of the velocity interlock (a command faster than velocity_limit)",
+                        choices=ACTION_CHOICES),
+        "velocity_limit": Key("any", None, "command velocity limit per actuator, stroke units/s: one number or one "
+                              "per actuator (default: the setup's velocity capacities)", optional=True,
+                              validate=lambda v, k: _positive_numbers(v, k)),
+        "force": Key("str", "abort", "action of the force interlock (a load cell beyond force_limit)",
+                     choices=ACTION_CHOICES),
+        "force_limit": Key("any", None, "load-cell limit, force units: one number or one per load cell (default: "
+                           "the setup's load-cell capacities)", optional=True,
+                           validate=lambda v, k: _positive_numbers(v, k)),
+        "tracking": Key("str", "hold", "action of the tracking-error interlock", choices=ACTION_CHOICES),
+        "tracking_limit": Key("any", None, "largest |measured - target| per DOF (DOF units; rotations in deg): one "
+                              "number or one per DOF (default: none)", optional=True,
+                              validate=lambda v, k: _positive_numbers(v, k)),
+        "non_finite": Key("str", "abort", "action on a non-finite reading (NaN from a sensor)",
+                          choices=ACTION_CHOICES),
+        "stuck_sensor": Key("str", "abort", "action on a stuck sensor (a reading that does not change for "
+                            "stuck_samples steps while the commands move)", choices=ACTION_CHOICES),
+        "stuck_samples": Key("int", 100, "consecutive unchanged readings that make a sensor stuck (0: no check)",
+                             0, 10**9),
+        "move_eps": Key("float", 1e-3, "a command moves when it changes by more than this per step, stroke units",
+                        0.0, INF, lo_open=True),
+        "deadline": Key("str", "hold", "action of the deadline watchdog (deadline_misses consecutive misses of a "
+                        "paced run)", choices=ACTION_CHOICES),
+        "deadline_misses": Key("int", 10, "consecutive deadline misses that trip the watchdog (0: never)", 0,
+                               10**9),
+    },
+    "executive": {
+        "ramp_rate": Key("any", 50.0, "largest command velocity of the ramps to rest and home, stroke units/s: one "
+                         "number or one per actuator", validate=lambda v, k: _positive_numbers(v, k)),
+        "ramp_accel": Key("any", 1000.0, "largest command acceleration of the ramps, stroke units/s^2",
+                          validate=lambda v, k: _positive_numbers(v, k)),
+        "ramp_in_s": Key("float", 0.0, "blend the commands in over this time at the start, s", 0.0, 60.0),
+        "hold_timeout_s": Key("float", 2.0, "a hold with no resume ends the run (aborted) after this time, s", 0.0,
+                              3600.0),
+        "unload": Key("bool", False, "after coming to rest, ramp the actuators home (unload the specimen); default: "
+                      "keep the specimen loaded where it is"),
+        "settle_s": Key("float", 0.05, "samples recorded at rest after the ramp, s", 0.0, 60.0),
     },
     "structure": {
         "model": Key("str", "sdof", "numerical substructure: the Chapter 7 SDOF, an n-story shear building, M/K(/C) "
@@ -269,6 +324,14 @@ def _record_scales(value, full):
     return out if isinstance(value, list) else out[0]
 
 
+def _positive_numbers(value, full):
+    vals = value if isinstance(value, list) else [value]
+    if (not vals or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
+            or not all(math.isfinite(v) and v > 0 for v in vals)):
+        raise ConfigError(f"{full} = {value!r} must be a number > 0 or a list of them")
+    return value
+
+
 def _indices(value, full):
     if not isinstance(value, list) or not value or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
                                                            for v in value):
@@ -277,9 +340,30 @@ def _indices(value, full):
 
 
 def defaults() -> dict[str, dict[str, Any]]:
-    """A fresh configuration holding every default."""
+    """A fresh configuration holding every default (``faults`` is an array of tables, empty by default)."""
     _ensure_sections()
-    return {sec: {k: copy.deepcopy(key.default) for k, key in keys.items()} for sec, keys in SCHEMA.items()}
+    cfg = {sec: {k: copy.deepcopy(key.default) for k, key in keys.items()} for sec, keys in SCHEMA.items()}
+    cfg["faults"] = []
+    return cfg
+
+
+def _faults(value, where: str) -> list:
+    """The ``[[faults]]`` array of tables: each table checked against the fault keys (marths.plant.faults)."""
+    from .plant.faults import FAULT_KEYS, FAULT_KINDS
+
+    tables = [value] if isinstance(value, dict) else value
+    if not isinstance(tables, list):
+        raise ConfigError(f"{where}faults must be an array of tables ([[faults]])")
+    out = []
+    for i, t in enumerate(tables):
+        w = f"faults[{i + 1}]"
+        if not isinstance(t, dict):
+            raise ConfigError(f"{where}{w} must be a table of keys ([[faults]])")
+        if "kind" not in t:
+            raise ConfigError(f"{where}{w}.kind must be set (one of {', '.join(FAULT_KINDS)})")
+        check_options(FAULT_KEYS, t, w, where)
+        out.append(copy.deepcopy(t))
+    return out
 
 
 def _number(value, full: str, key: Key, what: str = "a number") -> float:
@@ -437,8 +521,11 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
     if not isinstance(updates, dict):
         raise ConfigError(f"{where}configuration must be a table of sections")
     for sec, keys in updates.items():
+        if sec == "faults":
+            cfg["faults"] = _faults(keys, where)
+            continue
         if sec not in SCHEMA:
-            raise ConfigError(f"{where}unknown section [{sec}] (allowed: {', '.join(SCHEMA)})")
+            raise ConfigError(f"{where}unknown section [{sec}] (allowed: {', '.join(SCHEMA)}, [[faults]])")
         if not isinstance(keys, dict):
             raise ConfigError(f"{where}[{sec}] must be a table of keys")
         for name, value in keys.items():

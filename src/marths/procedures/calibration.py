@@ -121,7 +121,7 @@ def ramp_hold_pass(transforms: CartesianTransforms, plant, U, dt: float, referen
     res = loop.run()
     if res.aborted or res.steps != len(U):
         raise InterlockError(f"calibration run stopped after {res.steps} of {len(U)} steps: {res.abort_reason}")
-    d = res.data
+    d = res.test_data
     return {"target": d["target"], "command": d["command"], "measured": d["measured"],
             "plant_pose": d["plant_pose"], "reference": reference_instrument(d["plant_pose"], reference_rng)}
 

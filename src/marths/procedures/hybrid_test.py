@@ -71,6 +71,20 @@ class RunResult:
     def __getitem__(self, key):
         return self.summary[key]
 
+    @property
+    def test_data(self) -> dict:
+        """Every channel on the rows of the test itself (ramp-in and running), without the ramp to rest after it."""
+        return rows_of_test(self.data)
+
+
+def rows_of_test(data: dict) -> dict:
+    """The rows of a run's channels (a record's ``data``) where the executive ran the test (ramp-in, running)."""
+    st = data.get("executive_state")
+    if st is None:
+        return dict(data)
+    m = np.isin(np.asarray(st).reshape(len(st), -1)[:, 0], (2, 3))
+    return {k: v[m] for k, v in data.items()}
+
 
 def _make(kind: str, cfg: dict, ctx: BuildContext):
     sec, key = registry.SELECTORS[kind]
@@ -108,6 +122,10 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
 
             daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
             plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
+        if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
+            from ..plant.faults import faults_from_config
+
+            plant = faults_from_config(cfg["faults"], plant, dt)
     ctx.plant = plant
     ctx.substructure = substructure if substructure is not None else _make("substructure", cfg, ctx)
     info: dict = {}
@@ -182,8 +200,25 @@ def active_dofs(blocks: Blocks, data: dict) -> list[str]:
     return [d for j, d in enumerate(names) if len(r) > 1 and np.ptp(r[:, j]) > 0]
 
 
+def realtime_request(cfg: dict) -> dict | None:
+    """What ``[loop]`` asks of the system: explicit keys are refused with a line when not permitted; ``realtime``
+    alone asks for SCHED_FIFO 50, locked memory and the last CPU where they are permitted (notes where not)."""
+    import os
+
+    lp = cfg["loop"]
+    explicit = {k: lp[k] for k in ("cpu", "priority") if lp[k] is not None}
+    if lp["lock_memory"]:
+        explicit["lock_memory"] = True
+    if explicit:
+        return {**explicit, "strict": True}
+    if lp["realtime"]:
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True, "strict": False}
+    return None
+
+
 def run(config=None, overrides: dict | None = None, progress=None, write: bool = True, *, blocks: Blocks | None = None,
-        setup=None, plant=None, substructure=None, compensator=None) -> RunResult:
+        setup=None, plant=None, substructure=None, compensator=None, executive=None) -> RunResult:
     """Run one hybrid test (default: the Chapter 7 test, El Centro at 10 %, ff+fb, virtual LBCB).
 
     Parameters
@@ -191,47 +226,82 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     config : path of a TOML file, a dict of sections, or None for the defaults
     overrides : sections of keys applied on top (what the command-line flags set)
     progress : callable(k, n) called during the run
-    write : write the HDF5 record and the figures into ``output.dir``
+    write : write the HDF5 record (streamed while the test runs, ``loop.stream``) and the figures into
+        ``output.dir``
     blocks : an assembled test (:func:`build`, possibly with blocks replaced); ``config``/``overrides`` are then unused
     setup, plant, substructure, compensator : user objects for any block (the others come from the configuration)
+    executive : a :class:`marths.loop.executive.Executive` to hold, resume or abort the run from another thread
 
     Returns a :class:`RunResult`; ``result.summary`` is the JSON object of ``marths run --json``.
     """
+    from ..loop.executive import policy_from_config
+
     if blocks is None:
         blocks = build(config, overrides, setup=setup, plant=plant, substructure=substructure,
                        compensator=compensator)
     cfg = blocks.config
     dt = cfg["loop"]["dt"]
+    policy = policy_from_config(cfg, blocks.setup)
     loop = HybridLoop(blocks.substructure, blocks.compensator, blocks.setup, blocks.plant, blocks.ground_accel,
-                      dt, pace=cfg["loop"]["pace"], progress=progress)
-    res = loop.run()
-    data = res.data
+                      dt, pace=cfg["loop"]["pace"], progress=progress, policy=policy, executive=executive,
+                      faults=blocks.plant if hasattr(blocks.plant, "deadline_delay_s") else None,
+                      realtime=realtime_request(cfg))
     dofs = blocks.setup.dofs
-    active = active_dofs(blocks, data)
-    metrics = tracking_indices(data["measured"], data["target"], dofs, active) if res.steps > 1 and active else {}
-    timing = res.timing(dt)
     setup_info = {"kind": getattr(blocks.setup, "kind", type(blocks.setup).__name__), "dofs": list(dofs.names)}
     block_info = {role: describe(b) for role, b in (("setup", blocks.setup), ("plant", blocks.plant),
                                                     ("substructure", blocks.substructure),
                                                     ("compensator", blocks.compensator))}
-    output, figures = None, []
     mode = blocks.design_info.get("mode", cfg["compensation"]["mode"])
     stem = cfg["output"]["name"] or default_stem(cfg, blocks.record_name, mode, setup_info["kind"])
+    info = {"record": blocks.record_name, "design": blocks.design_info, "marths_version": __version__,
+            "setup": setup_info, "blocks": block_info}
+    stream = path = None
     if write:
-        from ..report import plot_ssp, plot_time_history
-        from ..store import write_run
         from ..store.naming import free_stem, safe
 
         out_dir = Path(cfg["output"]["dir"])
         stem = free_stem(out_dir, safe(stem), ".h5", cfg["output"]["overwrite"])
-        info = {"timing": timing, "aborted": res.aborted, "abort_reason": res.abort_reason, "steps": res.steps,
-                "record": blocks.record_name, "design": blocks.design_info,
-                "fk_failures": getattr(blocks.plant, "fk_failures", 0), "marths_version": __version__,
-                "plant": _plant_info(blocks.plant), "setup": setup_info, "blocks": block_info,
-                "active_dofs": active}
-        output = write_run(out_dir / f"{stem}.h5", data, cfg, metrics, info, res.channels,
-                           _embedded(cfg, blocks.compensator))
-        if cfg["output"]["figures"] and res.steps > 1:
+        path = out_dir / f"{stem}.h5"
+        if cfg["loop"]["stream"]:
+            from ..store.stream import RunStream
+
+            if cfg["output"]["overwrite"] and path.exists():
+                path.unlink()
+            out_dir.mkdir(parents=True, exist_ok=True)
+            stream = RunStream(path, loop.layout, len(blocks.ground_accel) + loop.extra_samples(), cfg,
+                               flush_s=cfg["loop"]["flush_s"], info=info)
+            loop.stream = stream
+    try:
+        res = loop.run()
+    except BaseException as exc:
+        if stream is not None and not stream.closed:
+            stream.close("aborted", f"{type(exc).__name__}: {exc}")
+        raise
+    data = res.data
+    running = res.test_mask if res.samples else np.zeros(0, bool)
+    active = active_dofs(blocks, {**data, "target": data["target"][running]})
+    metrics = (tracking_indices(data["measured"][running], data["target"][running], dofs, active)
+               if running.sum() > 1 and active else {})
+    timing = res.timing(dt)
+    executive_info = {"state": res.state, "interlock": res.interlock, "reason": res.abort_reason,
+                      "trail": res.trail}
+    output, figures = None, []
+    if write:
+        from ..report import plot_ssp, plot_time_history
+        from ..store import write_run
+
+        out_dir = Path(cfg["output"]["dir"])
+        info.update({"timing": timing, "aborted": res.aborted, "abort_reason": res.abort_reason,
+                     "steps": res.steps, "samples": res.samples, "executive": executive_info,
+                     "fk_failures": getattr(blocks.plant, "fk_failures", 0), "plant": _plant_info(blocks.plant),
+                     "active_dofs": active})
+        groups = _embedded(cfg, blocks.compensator)
+        if stream is not None:
+            output = stream.close("aborted" if res.aborted else "completed", res.abort_reason, metrics=metrics,
+                                  info=info, groups=groups)
+        else:
+            output = write_run(path, data, cfg, metrics, info, res.channels, groups)
+        if cfg["output"]["figures"] and res.samples > 1:
             label = (f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %\n"
                      f"{describe_test(cfg, blocks, mode)}")
             for i, d in enumerate(active):
@@ -242,6 +312,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
                                    f"Hysteresis, {d}: {label}", d)
                 if hyst is not None:
                     figures.append(hyst)
+    paced = ("deadline_misses", "longest_miss_run", "lateness_us_p99", "compute_us_p999")
     summary = {
         "record": blocks.record_name,
         "scale": cfg["record"]["scale"],
@@ -249,10 +320,12 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         "dt": dt,
         "steps": res.steps,
         "metrics": {k: metrics[k] for k in (*active, "crosstalk_peak") if k in metrics},
-        "timing": {k: timing[k] for k in ("step_us_median", "step_us_p99", "realtime_factor")
-                   + (("deadline_misses",) if cfg["loop"]["pace"] else ())},
+        "timing": {k: timing.get(k) for k in ("step_us_median", "step_us_p99", "realtime_factor")
+                   + (paced if cfg["loop"]["pace"] else ())},
         "output": str(output) if output is not None else None,
         "setup": setup_info,
+        "samples": res.samples,
+        "executive": {"state": res.state, "interlock": res.interlock, "trail": res.trail},
     }
     if res.aborted:
         summary["aborted"] = res.abort_reason

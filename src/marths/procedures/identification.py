@@ -275,7 +275,7 @@ def identify(cfg_overrides: dict | None = None, duration: float = DEFAULT_DURATI
         raise InterlockError(f"identification run stopped after {res.steps} of {len(U)} steps: {res.abort_reason}")
     t_run = time.perf_counter() - t_start
     k0 = int(round(settle_s / dt))
-    d = res.data
+    d = res.test_data
     u, y = d["command"][k0:], d["measured"][k0:]
     q, s_ = d["actuator_command"][k0:], d["actuator_stroke"][k0:]
     if "load_cell" in d:
@@ -467,7 +467,7 @@ def run_with_controller(controller, mode: str = "ff+fb", config=None, overrides:
     loop = HybridLoop(blocks.substructure, comp, blocks.transforms, blocks.plant, blocks.ground_accel, dt,
                       blocks.platform.actuators.stroke_range, pace=cfg["loop"]["pace"], progress=progress)
     res = loop.run()
-    data = res.data
+    data = res.test_data
     metrics = tracking_summary(data["measured"], data["target"], 0) if res.steps > 1 else {}
     timing = res.timing(dt)
     summary = {"record": blocks.record_name, "scale": cfg["record"]["scale"], "compensation": mode,

@@ -384,11 +384,13 @@ def physical_hybrid_run(record: str = "elcentro_1940_ns", scale: float = 0.1, sp
     rec = RecordingPlant(plant, len(b.ground_accel))
     loop = HybridLoop(b.substructure, b.compensator, b.transforms, rec, b.ground_accel, dt,
                       b.platform.actuators.stroke_range)
+    rec.__init__(plant, len(b.ground_accel) + loop.extra_samples() + 2)   # room for the ramp after the test
     res = loop.run()
-    data = dict(res.data)
-    n = res.steps
+    mask = res.test_mask
+    data = res.test_data
+    n = int(mask.sum())
     for k, v in rec.extra.items():   # row k of the loop holds the reading taken before plant.step(q_k)
-        data[k] = v[:n]
+        data[k] = v[:res.samples][mask]
     metrics = tracking_summary(data["measured"], data["target"], 0) if n > 1 else {}
     return {"data": data, "result": res, "plant": plant, "metrics": metrics, "blocks": b}
 

@@ -294,6 +294,9 @@ def _run_status(attrs: dict, samples: int) -> tuple:
             reason = _get(info, "abort_reason") or attrs.get("reason_attr") or "aborted (no reason recorded)"
             return "aborted", str(reason)
         if st_l == "completed":
+            expected = (info or {}).get("samples")       # what the run says it recorded
+            if isinstance(expected, int) and samples < expected:
+                return "incomplete", f"the record holds {samples} of the {expected} samples of the run"
             return "completed", None
     if info is None:
         return "incomplete", "the record has no 'info' attribute: it was cut short before the run ended"
@@ -301,7 +304,7 @@ def _run_status(attrs: dict, samples: int) -> tuple:
         return "incomplete", "the record has no final status ('info' has no 'aborted' key): a streamed record cut short"
     if info["aborted"]:
         return "aborted", str(info.get("abort_reason") or "aborted (no reason recorded)")
-    steps = info.get("steps")
+    steps = info.get("samples", info.get("steps"))   # rows the run recorded (the test and the ramp after it)
     if isinstance(steps, int) and samples < steps:
         return "incomplete", f"the record holds {samples} of the {steps} samples of the run"
     return "completed", None

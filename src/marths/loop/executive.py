@@ -1,0 +1,408 @@
+"""The real-time executive: the run's state machine, its interlocks, the ramps that bring the commands to rest, the
+clock.
+
+States::
+
+    idle -> armed -> ramp-in -> running -> ramp-out -> finished
+                                   |  ^
+                   trip (hold)     v  |  resume (ramp-in)
+                                 holding --(timeout or abort)--> ramp-out -> aborted
+                   trip (abort), Ctrl-C, SIGTERM, operator abort --------> ramp-out -> aborted
+
+* An **interlock** is a predicate evaluated every step that returns an action: continue, hold or abort. The built-in
+  ones: per-actuator stroke (the setup's inverse), velocity and force (load-cell capacity) limits, a tracking-error
+  limit per DOF, non-finite readings, stuck sensors (a reading that does not change while the commands move), and
+  the deadline watchdog (N consecutive misses). Each has its action in ``[interlocks]``.
+* **Holding** and **ramp-out** never step the commands: from the last command sent, its rate is limited to
+  ``ramp_rate`` and brought to zero with at most ``ramp_accel`` (a trapezoidal velocity profile per actuator), so the
+  specimen stays loaded where it is (``unload = true`` then ramps it to home, with the same limits). The substructure
+  is frozen while the commands ramp; the record goes on.
+* The **operator** calls :meth:`Executive.hold`, :meth:`Executive.resume`, :meth:`Executive.abort` (from a signal
+  handler, a console thread); the loop acts on them at the next step.
+* The **clock** is free-running (as fast as possible) or the wall clock: each step starts at its deadline; after a
+  miss the deadlines are re-based on the late step (no catch-up bursts).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from ..errors import ConfigError
+
+# states
+IDLE, ARMED, RAMP_IN, RUNNING, HOLDING, RAMP_OUT, FINISHED, ABORTED = range(8)
+STATE_NAMES = ("idle", "armed", "ramp-in", "running", "holding", "ramp-out", "finished", "aborted")
+# actions
+CONTINUE, HOLD, ABORT = 0, 1, 2
+ACTIONS = {"continue": CONTINUE, "hold": HOLD, "abort": ABORT}
+ACTION_NAMES = {v: k for k, v in ACTIONS.items()}
+# interlocks checked by the kernel (codes), in the order they are reported
+VELOCITY, FORCE, TRACKING, STUCK = 1, 2, 3, 4
+KERNEL_INTERLOCKS = {VELOCITY: "velocity", FORCE: "force", TRACKING: "tracking-error", STUCK: "stuck-sensor"}
+
+
+@njit(cache=True)
+def check_readings(q, q_prev, v_dt, tau, f_cap, y, r, e_lim, tracking, s, s_prev, stuck, stuck_n, move_eps):
+    """One step of the kernel interlocks; returns code * 10000 + channel of the first one tripped, or -1.
+
+    velocity: |q - q_prev| > v_max dt; force: |tau| > capacity; tracking (when ``tracking``): |y - r| > e_lim;
+    stuck sensor: a reading exactly equal to the previous one for ``stuck_n`` consecutive steps while some command
+    moves more than ``move_eps``. ``stuck`` (per sensor) counts, ``s_prev`` is updated here.
+    """
+    out = -1
+    moving = False
+    for i in range(q.shape[0]):
+        d = abs(q[i] - q_prev[i])
+        if d > move_eps:
+            moving = True
+        if out < 0 and d > v_dt[i]:
+            out = VELOCITY * 10000 + i
+    for i in range(tau.shape[0]):
+        if out < 0 and abs(tau[i]) > f_cap[i]:
+            out = FORCE * 10000 + i
+    if tracking:
+        for i in range(y.shape[0]):
+            if out < 0 and abs(y[i] - r[i]) > e_lim[i]:
+                out = TRACKING * 10000 + i
+    for i in range(s.shape[0]):
+        if moving and s[i] == s_prev[i]:
+            stuck[i] += 1
+        else:
+            stuck[i] = 0
+        s_prev[i] = s[i]
+        if out < 0 and stuck_n > 0 and stuck[i] >= stuck_n:
+            out = STUCK * 10000 + i
+    return out
+
+
+@njit(cache=True)
+def ramp_step(q, v, target, to_target, rate, accel, dt, lo, hi):
+    """One sample of the ramp: rate-limit the command velocity ``v`` to ``rate`` and bring it to zero (hold) or to
+    the profile that stops at ``target`` (``to_target``) with at most ``accel``; ``q`` advances by v dt, clipped to
+    [lo, hi]. Returns True when every actuator is at rest (and at the target when ``to_target``)."""
+    done = True
+    for i in range(q.shape[0]):
+        vi = v[i]
+        if vi > rate[i]:
+            vi = rate[i]
+        elif vi < -rate[i]:
+            vi = -rate[i]
+        if to_target:
+            e = target[i] - q[i]
+            vd = math.sqrt(2.0 * accel[i] * abs(e))
+            if vd > rate[i]:
+                vd = rate[i]
+            if vd > abs(e) / dt:          # the last sample lands on the target
+                vd = abs(e) / dt
+            if e < 0.0:
+                vd = -vd
+        else:
+            vd = 0.0
+        dv = vd - vi
+        a = accel[i] * dt
+        if dv > a:
+            dv = a
+        elif dv < -a:
+            dv = -a
+        vi += dv
+        qi = q[i] + vi * dt
+        if qi > hi[i]:
+            qi = hi[i]
+            vi = 0.0
+        elif qi < lo[i]:
+            qi = lo[i]
+            vi = 0.0
+        q[i] = qi
+        v[i] = vi
+        if abs(vi) > 1e-9 or (to_target and abs(target[i] - qi) > 1e-9):
+            done = False
+    return done
+
+
+def _per_actuator(value, n, default, what):
+    if value is None:
+        arr = np.full(n, float(default)) if np.isscalar(default) else np.asarray(default, float)
+    else:
+        arr = np.asarray(value, float).ravel()
+        if arr.size == 1:
+            arr = np.full(n, float(arr[0]))
+    if arr.shape != (n,) or np.any(~(arr > 0)):
+        raise ConfigError(f"{what}: one value > 0, or one per actuator ({n}), is needed")
+    return arr
+
+
+@dataclass
+class ExecutivePolicy:
+    """What the executive does (``[interlocks]`` and ``[executive]``): an action per interlock and the ramps.
+
+    Units are the setup's: actuator strokes (mm for the built-in setups) per s and per s^2, forces (kN), DOF units.
+    """
+
+    stroke: int = ABORT
+    velocity: int = ABORT
+    force: int = ABORT
+    tracking: int = HOLD
+    non_finite: int = ABORT
+    stuck: int = ABORT
+    deadline: int = HOLD
+    velocity_limit: np.ndarray | None = None     # per actuator; default the setup's velocity capacities
+    force_limit: np.ndarray | None = None        # per load cell; default the setup's force capacities
+    tracking_limit: np.ndarray | None = None     # per DOF; default none (inf)
+    stuck_samples: int = 0                       # 0: no stuck-sensor check
+    move_eps: float = 1e-3                       # a command moves when it changes by more than this per step
+    deadline_misses: int = 10                    # consecutive misses that trip the watchdog
+    ramp_rate: np.ndarray | float = 50.0         # per actuator, units/s
+    ramp_accel: np.ndarray | float = 1000.0      # per actuator, units/s^2
+    ramp_in_s: float = 0.0
+    hold_timeout_s: float = 2.0
+    unload: bool = False
+    settle_s: float = 0.05                       # after coming to rest, hold this long before ending
+
+
+def policy_from_config(cfg: dict, setup) -> ExecutivePolicy:
+    """The policy of ``[interlocks]`` and ``[executive]`` for ``setup`` (its capacities as the default limits)."""
+    il, ex = cfg["interlocks"], cfg["executive"]
+    na, nd = len(setup.actuators), len(setup.dofs)
+    vel = il["velocity_limit"] if il["velocity_limit"] is not None else getattr(setup, "velocity_limit", None)
+    frc = il["force_limit"] if il["force_limit"] is not None else getattr(setup, "force_capacity", None)
+
+    def vec(value, n, what):
+        if value is None:
+            return np.full(n, np.inf)
+        arr = np.asarray(value, float).ravel()
+        arr = np.full(n, float(arr[0])) if arr.size == 1 else arr
+        if arr.shape != (n,):
+            raise ConfigError(f"{what} has {arr.size} values, {n} are needed (or one for all)")
+        return np.where(np.isfinite(arr) & (arr > 0), arr, np.inf)
+
+    trk = il["tracking_limit"]
+    rot = setup.dofs.rotational()
+    if trk is not None:
+        t = vec(trk, nd, "interlocks.tracking_limit")
+        t = np.where(rot, np.radians(t), t)  # rotations given in degrees
+    else:
+        t = np.full(nd, np.inf)
+    return ExecutivePolicy(
+        stroke=ACTIONS[il["stroke"]], velocity=ACTIONS[il["velocity"]], force=ACTIONS[il["force"]],
+        tracking=ACTIONS[il["tracking"]], non_finite=ACTIONS[il["non_finite"]], stuck=ACTIONS[il["stuck_sensor"]],
+        deadline=ACTIONS[il["deadline"]],
+        velocity_limit=vec(vel, na, "interlocks.velocity_limit"),
+        force_limit=vec(frc, len(setup.load_cell_channels), "interlocks.force_limit"),
+        tracking_limit=t, stuck_samples=int(il["stuck_samples"]), move_eps=float(il["move_eps"]),
+        deadline_misses=int(il["deadline_misses"]),
+        ramp_rate=_per_actuator(ex["ramp_rate"], na, 50.0, "executive.ramp_rate"),
+        ramp_accel=_per_actuator(ex["ramp_accel"], na, 1000.0, "executive.ramp_accel"),
+        ramp_in_s=float(ex["ramp_in_s"]), hold_timeout_s=float(ex["hold_timeout_s"]), unload=bool(ex["unload"]),
+        settle_s=float(ex["settle_s"]))
+
+
+@dataclass
+class Transition:
+    """One entry of the state trail."""
+
+    k: int
+    t: float
+    from_state: str
+    to_state: str
+    reason: str
+
+    def as_dict(self) -> dict:
+        return {"step": self.k, "t_s": self.t, "from": self.from_state, "to": self.to_state, "reason": self.reason}
+
+
+@dataclass
+class Executive:
+    """The run's state and its trail; operator calls set requests that the loop acts on at its next step."""
+
+    policy: ExecutivePolicy = field(default_factory=ExecutivePolicy)
+    state: int = IDLE
+    trail: list = field(default_factory=list)
+    tripped: str = ""          # the interlock (or operator request) that ended or held the run
+    reason: str = ""
+    _request: int = CONTINUE
+    _request_reason: str = ""
+    _resume: bool = False
+
+    # -- operator calls (thread- and signal-safe: they only set flags)
+    def hold(self, reason: str = "operator hold") -> None:
+        if self._request < HOLD:
+            self._request, self._request_reason = HOLD, reason
+
+    def resume(self) -> None:
+        self._resume = True
+
+    def abort(self, reason: str = "operator abort") -> None:
+        self._request, self._request_reason = ABORT, reason
+
+    # -- used by the loop
+    def go(self, to: int, k: int, dt: float, reason: str = "") -> None:
+        if to != self.state:
+            self.trail.append(Transition(k, k * dt, STATE_NAMES[self.state], STATE_NAMES[to], reason))
+            self.state = to
+
+    def take_request(self):
+        r, why = self._request, self._request_reason
+        self._request, self._request_reason = CONTINUE, ""
+        return r, why
+
+    def take_resume(self) -> bool:
+        r, self._resume = self._resume, False
+        return r
+
+    def state_name(self) -> str:
+        return STATE_NAMES[self.state]
+
+    def trail_dicts(self) -> list[dict]:
+        return [t.as_dict() for t in self.trail]
+
+
+class SignalHandlers:
+    """Ctrl-C and SIGTERM abort through the executive (the commands ramp to rest); SIGUSR1 holds, SIGUSR2 resumes.
+    Installed only in the main thread; the previous handlers come back afterwards."""
+
+    def __init__(self, executive: Executive):
+        self.ex = executive
+        self._old = {}
+
+    def __enter__(self):
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        handlers = {signal.SIGINT: lambda s, f: self.ex.abort("interrupted by the user (Ctrl-C)"),
+                    signal.SIGTERM: lambda s, f: self.ex.abort("terminated (SIGTERM)")}
+        if hasattr(signal, "SIGUSR1"):
+            handlers[signal.SIGUSR1] = lambda s, f: self.ex.hold("operator hold (SIGUSR1)")
+            handlers[signal.SIGUSR2] = lambda s, f: self.ex.resume()
+        for sig, h in handlers.items():
+            try:
+                self._old[sig] = signal.signal(sig, h)
+            except (ValueError, OSError):  # not allowed here
+                pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, h in self._old.items():
+            try:
+                signal.signal(sig, h)
+            except (ValueError, OSError):
+                pass
+        return False
+
+
+# ----------------------------------------------------------------------------------------------------------- clock
+class FreeClock:
+    """As fast as possible (rehearsal, campaigns): no waiting, no deadlines."""
+
+    realtime = False
+
+    def __init__(self, period_s: float):
+        self.period_ns = int(round(period_s * 1e9))
+
+    def start(self, now_ns: int) -> None:
+        self.deadline = now_ns
+
+    def wait(self, now_ns: int) -> tuple[int, bool]:
+        """Called after a step's work; returns (lateness of the next step's start in ns, missed)."""
+        return 0, False
+
+
+class WallClock(FreeClock):
+    """Each step starts at its deadline (sleeping, then spinning the last ``spin_us``); a step that starts late
+    re-bases the deadlines on itself: the next deadline is one period after the late start, never a burst."""
+
+    realtime = True
+
+    def __init__(self, period_s: float, spin_us: float = 300.0, clock=None, sleep=None):
+        super().__init__(period_s)
+        self.spin_ns = int(spin_us * 1e3)
+        self._clock = clock or time.perf_counter_ns
+        self._sleep = sleep or time.sleep
+
+    def start(self, now_ns: int) -> None:
+        self.deadline = now_ns + self.period_ns
+
+    def wait(self, now_ns: int) -> tuple[int, bool]:
+        """Wait for the next deadline; returns (lateness of the next step's start, ns; whether it is late)."""
+        clock = self._clock
+        d = self.deadline
+        if now_ns > d:                       # the next step is already late: start it now, re-base on it
+            self.deadline = now_ns + self.period_ns
+            return now_ns - d, True
+        rest = d - now_ns - self.spin_ns
+        if rest > 0:
+            self._sleep(rest / 1e9)
+        t = clock()
+        while t < d:
+            t = clock()
+        self.deadline = d + self.period_ns
+        return t - d, False
+
+
+def apply_realtime(cpu=None, priority=None, lock_memory=False, strict=True) -> list[str]:
+    """CPU affinity, SCHED_FIFO and locked memory for the loop's process. With ``strict`` a request that the system
+    refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note. Returns notes."""
+    notes = []
+
+    def refuse(key, value, why):
+        msg = f"loop.{key} = {value}: {why}"
+        if strict:
+            raise ConfigError(msg)
+        notes.append(msg)
+
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {int(cpu)})
+        except (OSError, AttributeError, ValueError) as exc:
+            refuse("cpu", cpu, f"CPU affinity refused ({exc}); allowed CPUs: "
+                   f"{sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else '?'}")
+    if priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except (OSError, AttributeError) as exc:
+            refuse("priority", priority, f"SCHED_FIFO refused ({exc}): it needs root or CAP_SYS_NICE and a "
+                   "real-time budget (see docs/realtime.md)")
+    if lock_memory:
+        try:
+            import ctypes
+            import ctypes.util
+
+            libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+            if libc.mlockall(1 | 2) != 0:  # MCL_CURRENT | MCL_FUTURE
+                raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+        except (OSError, AttributeError) as exc:
+            refuse("lock_memory", "true", f"mlockall refused ({exc}): it needs CAP_IPC_LOCK or a large enough "
+                   "RLIMIT_MEMLOCK (ulimit -l)")
+    return notes
+
+
+def timing_summary(compute_ns: np.ndarray, lateness_ns: np.ndarray, missed: np.ndarray, starts_ns: np.ndarray,
+                   period_s: float) -> dict:
+    """Per-step compute time and lateness percentiles, deadline misses (count and longest run), the closest and
+    widest spacing of consecutive plant steps (jitter)."""
+    n = len(compute_ns)
+    if n == 0:
+        return {"deadline_misses": 0, "longest_miss_run": 0, "lateness_us_p99": None, "compute_us_p999": None}
+    c = compute_ns / 1e3
+    lat = lateness_ns / 1e3
+    runs, cur = 0, 0
+    for m in missed:
+        cur = cur + 1 if m else 0
+        runs = max(runs, cur)
+    out = {"deadline_misses": int(np.count_nonzero(missed)), "longest_miss_run": int(runs),
+           "lateness_us_p50": float(np.percentile(lat, 50)), "lateness_us_p99": float(np.percentile(lat, 99)),
+           "lateness_us_max": float(lat.max()), "compute_us_p50": float(np.percentile(c, 50)),
+           "compute_us_p99": float(np.percentile(c, 99)), "compute_us_p999": float(np.percentile(c, 99.9)),
+           "compute_us_max": float(c.max())}
+    if n > 1:
+        gaps = np.diff(starts_ns) / 1e3
+        out.update({"step_gap_us_min": float(gaps.min()), "step_gap_us_max": float(gaps.max()),
+                    "jitter_us_p99": float(np.percentile(np.abs(gaps - period_s * 1e6), 99))})
+    return out

@@ -1,0 +1,304 @@
+"""The real-time executive (issue 11): its state machine, every fault tripping its interlock with the commands
+ramped (never a step), operator calls, signals, the wall clock's re-based deadlines, streamed crash-safe records."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import marths
+from marths.loop import executive as exe
+from marths.store import read_run
+from marths.store.inspect import inspect
+
+RATE, ACCEL = 20.0, 400.0          # the ramps of these tests: mm/s and mm/s^2
+DT = 1e-3
+
+
+def base(tmp_path, **sections):
+    cfg = {"record": {"duration": 3.0}, "compensation": {"mode": "ff"},
+           "executive": {"ramp_rate": RATE, "ramp_accel": ACCEL, "hold_timeout_s": 0.2, "settle_s": 0.02},
+           "output": {"dir": str(tmp_path), "figures": False}}
+    for sec, keys in sections.items():
+        cfg.setdefault(sec, {}).update(keys) if isinstance(keys, dict) else cfg.__setitem__(sec, keys)
+    return cfg
+
+
+def check_ramped(data, k_trip):
+    """From the trip on, every command step is within the ramp's rate, and its change of rate within the ramp's
+    acceleration (the first sample after the trip may start from the command's rate before it, capped at RATE)."""
+    q = data["actuator_command"]
+    dq = np.diff(q[k_trip - 1:], axis=0)
+    assert np.all(np.abs(dq) <= RATE * DT * (1 + 1e-9) + 1e-12), np.abs(dq).max() / DT
+    ddq = np.diff(dq[1:], axis=0)
+    assert np.all(np.abs(ddq) <= ACCEL * DT * DT * (1 + 1e-9) + 1e-12), np.abs(ddq).max() / DT**2
+
+
+def trip_index(data):
+    st = data["executive_state"][:, 0]
+    return int(np.flatnonzero(st > exe.RUNNING)[0])
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The same test without faults (same seed): what every sample before a trip must equal."""
+    return marths.run(overrides=base(tmp_path_factory.mktemp("ref")), write=False)
+
+
+def test_a_run_goes_idle_armed_running_ramp_out_finished(reference):
+    r = reference
+    states = [(t["from"], t["to"]) for t in r.blocks_trail] if hasattr(r, "blocks_trail") else None
+    trail = r.summary["executive"]["trail"]
+    assert [t["to"] for t in trail] == ["armed", "running", "ramp-out", "finished"]
+    assert r.summary["executive"]["state"] == "finished" and not r.aborted
+    assert r.summary["steps"] == 3001 and r.data["executive_state"].shape[0] >= 3001
+
+
+FAULTS = [
+    ({"kind": "sensor-dropout", "channel": "Z1", "start_s": 1.0}, "non-finite", {}),
+    ({"kind": "sensor-freeze", "channel": "X1", "start_s": 1.0}, "stuck-sensor", {"stuck_samples": 50}),
+    ({"kind": "sensor-spike", "channel": "X1", "start_s": 1.0, "magnitude": 2.0}, "tracking-error",
+     {"tracking_limit": 0.5}),
+    ({"kind": "sensor-drift", "channel": "X2", "start_s": 1.0, "magnitude": 2.0}, "tracking-error",
+     {"tracking_limit": 0.5}),
+    ({"kind": "valve-stuck", "channel": "X1", "start_s": 1.0}, "tracking-error", {"tracking_limit": 0.5}),
+    ({"kind": "valve-saturated", "channel": "X2", "start_s": 1.0}, "tracking-error", {"tracking_limit": 0.5}),
+    ({"kind": "load-cell-failure", "channel": "Z2", "start_s": 1.0, "mode": "nan"}, "non-finite", {}),
+]
+
+
+@pytest.mark.parametrize("fault,interlock,limits", FAULTS, ids=[f[0]["kind"] for f in FAULTS])
+def test_every_fault_trips_its_interlock_and_the_commands_ramp(tmp_path, reference, fault, interlock, limits):
+    r = marths.run(overrides=base(tmp_path, interlocks=limits, faults=[fault]))
+    assert r.aborted and r.summary["executive"]["interlock"] == interlock, r.abort_reason
+    rec = read_run(r.output)
+    assert rec["info"]["executive"]["state"] == "aborted" and rec["info"]["executive"]["interlock"] == interlock
+    d = r.data
+    k = trip_index(d)
+    assert 1000 <= k < 3000
+    check_ramped(d, k)
+    # no sample before the trip is lost: the rows before the fault are the fault-free run's, bit for bit
+    n0 = 1000
+    for name in ("measured", "actuator_command", "target", "load_cell"):
+        assert np.array_equal(d[name][:n0], reference.data[name][:n0]), name
+    assert np.array_equal(rec["data"]["actuator_command"], d["actuator_command"])
+
+
+def test_supply_loss_on_the_physical_plant_trips_the_tracking_interlock(tmp_path):
+    r = marths.run(overrides=base(tmp_path, plant={"model": "physical"}, interlocks={"tracking_limit": 0.5},
+                                  record={"scale": 0.3},
+                                  faults=[{"kind": "supply-loss", "start_s": 1.0, "magnitude": 0.05}]))
+    assert r.aborted and r.summary["executive"]["interlock"] == "tracking-error", r.abort_reason
+    check_ramped(r.data, trip_index(r.data))
+
+
+def test_a_deadline_storm_trips_the_watchdog(tmp_path):
+    r = marths.run(overrides=base(tmp_path, loop={"pace": True}, record={"duration": 1.5},
+                                  faults=[{"kind": "deadline-storm", "start_s": 0.5, "duration_s": 0.1,
+                                           "magnitude": 0.003}]))
+    assert r.aborted and r.summary["executive"]["interlock"] == "deadline", r.abort_reason
+    assert r.summary["timing"]["longest_miss_run"] >= 10
+    check_ramped(r.data, trip_index(r.data))
+
+
+def test_the_operator_holds_and_resumes_from_another_thread(tmp_path):
+    blocks = marths.build(overrides=base(tmp_path, executive={"hold_timeout_s": 5.0}, loop={"pace": True},
+                                         record={"duration": 2.0}))
+    ex = exe.Executive()
+
+    def operator():
+        time.sleep(0.6)
+        ex.hold("operator hold from the test")
+        time.sleep(0.4)
+        ex.resume()
+
+    th = threading.Thread(target=operator)
+    th.start()
+    r = marths.run(blocks=blocks, executive=ex, write=False)
+    th.join()
+    to = [t["to"] for t in r.summary["executive"]["trail"]]
+    assert to[:3] == ["armed", "running", "holding"] and "ramp-in" in to and to[-1] == "finished", to
+    assert not r.aborted and r.summary["steps"] == 2001
+    q = r.data["actuator_command"]
+    assert np.abs(np.diff(q, axis=0)).max() < 0.2  # no step anywhere (the test's commands move < 0.1 mm/sample)
+
+
+def test_sigterm_ramps_to_rest_and_records_the_reason(tmp_path):
+    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", "--pace", "-q", "--no-figures", "--output",
+                          str(tmp_path), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 2, err
+    import json
+
+    d = json.loads(out)
+    assert "terminated (SIGTERM)" in d["aborted"]
+    rec = read_run(d["output"])
+    assert rec["info"]["executive"]["interlock"] == "operator"
+    data = rec["data"]
+    k = int(np.flatnonzero(data["executive_state"][:, 0] > exe.RUNNING)[0])
+    q = data["actuator_command"]
+    assert np.all(np.abs(np.diff(q[k - 1:], axis=0)) <= 50.0 * DT + 1e-9)  # the default ramp rate, 50 mm/s
+
+
+def test_sigkill_leaves_an_incomplete_record_with_every_flushed_sample(tmp_path):
+    """A paced run killed with SIGKILL 2 s after its record appeared: the file opens, its status is incomplete, and
+    it holds the samples up to the last flush (flushed every 0.2 s here), equal to a free-running run of the same
+    seed."""
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[loop]\npace = true\nflush_s = 0.2\n[output]\nfigures = false\nname = "killed"\n'
+                   f'dir = "{tmp_path.as_posix()}"\n')
+    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", str(cfg), "-q"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    path = tmp_path / "killed.h5"
+    for _ in range(600):                     # the record appears when the loop starts (after the design)
+        if path.exists():
+            break
+        time.sleep(0.05)
+    time.sleep(2.0)
+    p.kill()
+    p.wait(timeout=30)
+    d = inspect(path)
+    assert d["status"] == "incomplete"
+    rec = read_run(path)
+    n = rec["data"]["time"].shape[0]
+    assert n >= 1000  # 2 s of a 1 kHz paced loop minus the last flush period (measured 1800-2000)
+    ref = marths.run(overrides={"record": {"duration": n * DT}}, write=False)
+    for name in ("target", "measured", "actuator_command", "load_cell"):
+        assert np.array_equal(rec["data"][name], ref.data[name][:n]), name
+
+
+# -------------------------------------------------------------------------------------------- the clock, unit level
+class FakeTime:
+    """A clock the test drives: sleeping and spinning advance it; a step's work advances it by what the test says."""
+
+    def __init__(self):
+        self.t = 0
+
+    def clock(self):
+        self.t += 1_000          # every reading of the clock costs 1 us
+        return self.t
+
+    def sleep(self, s):
+        self.t += int(s * 1e9)
+
+
+def starts_of(clock, fake, work_ns):
+    """Start times of the steps of a loop whose step k takes work_ns[k], paced by ``clock``."""
+    clock.start(fake.t)
+    starts = []
+    for w in work_ns:
+        starts.append(fake.t)
+        fake.t += w
+        clock.wait(fake.t)
+    return np.array(starts)
+
+
+def test_wall_clock_rebases_after_a_miss_instead_of_bursting():
+    """One step overruns by 3.5 periods: the next step starts late, at once, and the deadlines are re-based on it,
+    so every later step starts a whole period after the one before (no catch-up). A clock that kept its original
+    deadlines would start the next three steps back to back, 0.1 ms apart."""
+    P = 1_000_000
+    work = [100_000] * 5 + [4_500_000] + [100_000] * 20
+    fake = FakeTime()
+    gaps = np.diff(starts_of(exe.WallClock(1e-3, spin_us=50, clock=fake.clock, sleep=fake.sleep), fake, work))
+    assert gaps[5] >= 4_500_000 and np.all(gaps[6:] >= P) and np.all(np.abs(gaps[6:] - P) <= 5_000)
+
+    class NoRebase(exe.WallClock):
+        def wait(self, now_ns):
+            d = self.deadline
+            self.deadline = d + self.period_ns
+            if now_ns > d:
+                return now_ns - d, True
+            self._sleep((d - now_ns) / 1e9)
+            return 0, False
+
+    fake = FakeTime()
+    bad = np.diff(starts_of(NoRebase(1e-3, clock=fake.clock, sleep=fake.sleep), fake, work))
+    assert bad[6:9].max() < 0.2 * P     # the bursts the re-basing prevents
+
+
+def test_check_readings_kernel_against_hand_cases():
+    q, qp = np.array([1.0, 0.0]), np.array([0.0, 0.0])
+    z = np.zeros(2)
+    stuck = np.zeros(2, np.int64)
+    # velocity: 1 mm in 1 ms = 1000 mm/s > 500 mm/s on actuator 0
+    assert exe.check_readings(q, qp, np.array([0.5, 0.5]), z, np.ones(2), z, z, np.ones(2), True, z, z.copy(),
+                              stuck, 0, 1e-3) == exe.VELOCITY * 10000 + 0
+    # force: load cell 1 at 3 kN > 2 kN
+    assert exe.check_readings(qp, qp, np.ones(2), np.array([0.0, 3.0]), np.array([5.0, 2.0]), z, z, np.ones(2),
+                              True, z, z.copy(), stuck, 0, 1e-3) == exe.FORCE * 10000 + 1
+    # tracking: |y - r| = 0.6 > 0.5 on DOF 1; off when tracking is False
+    y, r = np.array([0.0, 0.6]), np.zeros(2)
+    assert exe.check_readings(qp, qp, np.ones(2), z, np.ones(2), y, r, np.full(2, 0.5), True, z, z.copy(), stuck, 0,
+                              1e-3) == exe.TRACKING * 10000 + 1
+    assert exe.check_readings(qp, qp, np.ones(2), z, np.ones(2), y, r, np.full(2, 0.5), False, z, z.copy(), stuck,
+                              0, 1e-3) == -1
+    # stuck: an unchanged reading for 3 steps while a command moves
+    s, sp, stuck = np.array([1.0, 2.0]), np.array([1.0, 0.0]), np.zeros(2, np.int64)
+    codes = [exe.check_readings(np.array([0.01 * i, 0]), np.array([0.01 * (i - 1), 0]), np.ones(2), z, np.ones(2), z,
+                                z, np.ones(2), False, s, sp, stuck, 3, 1e-3) for i in range(1, 4)]
+    assert codes[:2] == [-1, -1] and codes[2] == exe.STUCK * 10000 + 0
+
+
+def test_the_ramp_brings_a_moving_command_to_rest_then_home_within_its_limits():
+    q, v = np.array([10.0, -5.0]), np.array([30.0, -60.0])
+    rate, acc = np.full(2, 20.0), np.full(2, 400.0)
+    lo, hi = np.full(2, -50.0), np.full(2, 50.0)
+    hist = [q.copy()]
+    for _ in range(5000):
+        done = exe.ramp_step(q, v, np.zeros(2), True, rate, acc, DT, lo, hi)
+        hist.append(q.copy())
+        if done:
+            break
+    h = np.array(hist)
+    assert done and np.allclose(h[-1], 0.0, atol=1e-9)
+    dq = np.diff(h, axis=0)
+    assert np.all(np.abs(dq) <= 20.0 * DT * (1 + 1e-12))
+    assert np.all(np.abs(np.diff(dq[1:], axis=0)) <= 400.0 * DT**2 * (1 + 1e-9) + 1e-15)
+
+
+def test_realtime_requests_refused_by_the_system_are_one_line(monkeypatch):
+    def refuse(*a, **k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    with pytest.raises(marths.ConfigError, match=r"loop.priority = 80: SCHED_FIFO refused"):
+        exe.apply_realtime(priority=80)
+    assert exe.apply_realtime(priority=80, strict=False)[0].startswith("loop.priority = 80: SCHED_FIFO refused")
+
+
+def test_the_garbage_collector_is_paused_inside_the_loop(tmp_path):
+    seen = []
+    blocks = marths.build(overrides=base(tmp_path, record={"duration": 0.2}))
+    inner = blocks.compensator
+
+    class Probe:
+        dofs = inner.dofs
+
+        def reset(self):
+            inner.reset()
+
+        def step(self, r, y, u):
+            seen.append(__import__("gc").isenabled())
+            inner.step(r, y, u)
+
+    marths.run(blocks=blocks.replace(compensator=Probe()), write=False)
+    assert seen and not any(seen[2:])       # the warm-up calls come before the pause
+    assert __import__("gc").isenabled()
+
+
+def test_a_prepared_plant_draws_no_noise_inside_the_run(tmp_path, monkeypatch):
+    from marths.plant.virtual import VirtualLBCB
+
+    calls = []
+    real = VirtualLBCB._refill_noise
+    monkeypatch.setattr(VirtualLBCB, "_refill_noise", lambda self: (calls.append(1), real(self))[1])
+    marths.run(overrides=base(tmp_path, record={"duration": 10.0}), write=False)   # 10001 samples > 4096
+    assert len(calls) <= 3   # construction, warm-up reset, run reset: none inside the steps
