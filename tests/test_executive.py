@@ -302,3 +302,26 @@ def test_a_prepared_plant_draws_no_noise_inside_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(VirtualLBCB, "_refill_noise", lambda self: (calls.append(1), real(self))[1])
     marths.run(overrides=base(tmp_path, record={"duration": 10.0}), write=False)   # 10001 samples > 4096
     assert len(calls) <= 3   # construction, warm-up reset, run reset: none inside the steps
+
+
+def test_a_multi_rate_model_through_the_loop(tmp_path):
+    """[structure] rate_divisor = 4: a 250 Hz shear building under the 1 kHz loop. The model in a thread gives the
+    same run as the same schedule computed inline (bit for bit), the response agrees with the single-rate run within
+    1 % of its peak (measured 0.13 %), and the record holds the model-rate signals at their rate."""
+    runs = {}
+    for worker in ("inline", "thread", None):
+        st = {"model": "shear-building", "stories": 3, "integrator": "kr-alpha"}
+        if worker:
+            st.update(rate_divisor=4, model_worker=worker)
+        r = marths.run(overrides=base(tmp_path / str(worker), structure=st, compensation={"mode": "none"},
+                                      record={"duration": 8.0}))
+        assert not r.aborted, r.abort_reason
+        runs[worker] = r
+    u = {w: r.test_data["target"][:, 0] for w, r in runs.items()}
+    assert np.array_equal(u["inline"], u["thread"])
+    assert np.abs(u["thread"] - u[None]).max() < 0.01 * np.abs(u[None]).max()
+    rec = read_run(runs["thread"].output)
+    mr = rec["embedded"]["model_rate"]
+    assert mr["attrs"]["rate_divisor"] == 4
+    t = mr["arrays"]["time"]
+    assert np.allclose(np.diff(t), 0.004) and len(t) == 8001 // 4 + 1

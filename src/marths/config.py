@@ -102,6 +102,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "permitted)", 1, 99, optional=True),
         "lock_memory": Key("bool", False, "lock the process's memory (mlockall; refused with a line when not "
                            "permitted)"),
+        "spin_us": Key("float", None, "busy-wait this last part of every paced step, us (default 300; realtime: 60 % "
+                       "of the period, which keeps the core awake and the step's compute time low)", 0.0, 1e6,
+                       optional=True),
         "stream": Key("bool", True, "stream the record to its file while the test runs (crash-safe, readable "
                       "meanwhile); false: write it at the end"),
         "flush_s": Key("float", 1.0, "longest time between two flushes of the streamed record, s", 0.01, 60.0),
@@ -154,6 +157,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      registry="substructure"),
         "integrator": Key("str", "rk4", "integration scheme (marths simulate --integrator list)",
                           registry="integrator"),
+        "rate_divisor": Key("int", 1, "multi-rate: the model steps once every this many controller steps (thesis 2.2; "
+                            "e.g. 4: a 1 kHz controller, a 250 Hz model), the targets extrapolated and interpolated "
+                            "between", 1, 1000),
+        "model_worker": Key("str", "thread", "multi-rate: where the model's step runs while the controller keeps its "
+                            "deadlines", choices=("thread", "process", "inline")),
+        "extrapolation": Key("str", "quadratic", "multi-rate: the polynomial the targets are extrapolated with",
+                             choices=("quadratic", "linear")),
         "interface": Key("strlist", None, "setup DOFs driven by the model's interface DOFs, in their order (default: "
                          "the setup's first DOFs, e.g. ux or x)", optional=True),
         "interface_dofs": Key("any", None, "model DOFs (0-based) at the interface (default [0], the first floor)",

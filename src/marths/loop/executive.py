@@ -320,11 +320,14 @@ class WallClock(FreeClock):
 
     realtime = True
 
-    def __init__(self, period_s: float, spin_us: float = 300.0, clock=None, sleep=None):
+    def __init__(self, period_s: float, spin_us: float = 300.0, clock=None, sleep=None, yield_gil: bool = False):
+        """``spin_us``: the last part of each wait is a busy wait (the sleep before it may overrun by tens of us;
+        a spin of the whole period keeps the CPU awake, at the price of the core)."""
         super().__init__(period_s)
         self.spin_ns = int(spin_us * 1e3)
         self._clock = clock or time.perf_counter_ns
         self._sleep = sleep or time.sleep
+        self.yield_gil = bool(yield_gil)
 
     def start(self, now_ns: int) -> None:
         self.deadline = now_ns + self.period_ns
@@ -340,10 +343,19 @@ class WallClock(FreeClock):
         if rest > 0:
             self._sleep(rest / 1e9)
         t = clock()
-        while t < d:
-            t = clock()
+        if self.yield_gil:                   # let a model thread run while waiting (a few us of jitter)
+            while t < d:
+                time.sleep(0)
+                t = clock()
+        else:
+            while t < d:
+                t = clock()
+        late = t - d
+        if late > self.period_ns // 10:      # woken too late (the sleep overran): a miss, and re-base on it
+            self.deadline = t + self.period_ns
+            return late, True
         self.deadline = d + self.period_ns
-        return t - d, False
+        return late, False
 
 
 def apply_realtime(cpu=None, priority=None, lock_memory=False, strict=True) -> list[str]:

@@ -256,6 +256,9 @@ class HybridLoop:
         prepare = getattr(plant, "prepare", None)
         if callable(prepare):
             prepare(N + 2)
+        set_ground = getattr(sub, "set_ground", None)
+        if callable(set_ground):  # a multi-rate substructure reads the ground motion at its own step ends
+            set_ground(self.ag)
         saved_limits = None if self.stroke_limits is None else np.array(setup.stroke_limits, dtype=float)
         try:
             self._warm_up()
@@ -299,7 +302,12 @@ class HybridLoop:
         y, f = setup.y, setup.f  # updated in place by setup.measure
         target = sub.target
         clock = time.perf_counter_ns
-        wall = exe.WallClock(dt) if self.pace else exe.FreeClock(dt)
+        spin = (self.realtime or {}).get("spin_us", 300.0)
+        threaded = getattr(sub, "multirate", False)  # a model in a thread needs the GIL while the loop waits
+        wall = (exe.WallClock(dt, spin_us=spin, yield_gil=threaded) if self.pace else exe.FreeClock(dt))
+        paced = self.pace
+        half = int(0.5 * dt * 1e9)
+        last_plant = -half
         stream = self.stream
         faults = self.faults
         delay = getattr(faults, "deadline_delay_s", None) if faults is not None else None
@@ -320,9 +328,10 @@ class HybridLoop:
         misses = 0
         rt_notes = []
         if self.realtime:
-            rt_notes = exe.apply_realtime(**self.realtime)
+            rt_notes = exe.apply_realtime(**{k: v for k, v in self.realtime.items() if k != "spin_us"})
         gc_was = gc.isenabled()
         gc.collect()
+        gc.freeze()          # what exists now is never collected: no full collection can stall the run
         gc.disable()
         t_start = clock()
         wall.start(t_start)
@@ -411,6 +420,12 @@ class HybridLoop:
                     r_st[k, 0] = ex.state
                     for arr, src in monitors:
                         arr[k] = src
+                    if paced:  # never two plant steps closer than half a period, whatever delayed this one
+                        tp = clock()
+                        while tp - last_plant < half:
+                            tp = clock()
+                        last_plant = tp
+                        starts_ns[k] = tp
                     plant.step(q)
                     q_prev[:] = q
                     state = ex.state
@@ -438,7 +453,7 @@ class HybridLoop:
                         ex.go(final, k, dt, "at rest" if final == exe.FINISHED else "at rest after the trip")
                         break
                     if stream is not None and (wall.realtime or k % 256 == 0):
-                        if not wall.realtime or wall.deadline - clock() > 300_000:
+                        if not wall.realtime or wall.deadline - clock() > 500_000:
                             stream.write(rec, k)
                             if stream.due():
                                 stream.flush()
@@ -467,6 +482,7 @@ class HybridLoop:
             ex.tripped, ex.reason = "error", f"{type(exc).__name__}: {exc} at t = {k * dt:.3f} s"
             ex.go(exe.ABORTED, k, dt, ex.reason)
         finally:
+            gc.unfreeze()
             if gc_was:
                 gc.enable()
             if saved_limits is not None:  # the limits given to this loop are this run's, not the setup's

@@ -209,12 +209,14 @@ def realtime_request(cfg: dict) -> dict | None:
     explicit = {k: lp[k] for k in ("cpu", "priority") if lp[k] is not None}
     if lp["lock_memory"]:
         explicit["lock_memory"] = True
+    spin = {"spin_us": float(lp["spin_us"])} if lp["spin_us"] is not None else {}
     if explicit:
-        return {**explicit, "strict": True}
+        return {**explicit, **spin, "strict": True}
     if lp["realtime"]:
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True, "strict": False}
-    return None
+        return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True, "strict": False,
+                "spin_us": spin.get("spin_us", 0.6e6 * lp["dt"])}
+    return spin or None
 
 
 def run(config=None, overrides: dict | None = None, progress=None, write: bool = True, *, blocks: Blocks | None = None,
@@ -269,7 +271,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
                 path.unlink()
             out_dir.mkdir(parents=True, exist_ok=True)
             stream = RunStream(path, loop.layout, len(blocks.ground_accel) + loop.extra_samples(), cfg,
-                               flush_s=cfg["loop"]["flush_s"], info=info)
+                               flush_s=cfg["loop"]["flush_s"], info=info, chunk_rows=256)
             loop.stream = stream
     try:
         res = loop.run()
@@ -296,6 +298,12 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
                      "fk_failures": getattr(blocks.plant, "fk_failures", 0), "plant": _plant_info(blocks.plant),
                      "active_dofs": active})
         groups = _embedded(cfg, blocks.compensator)
+        log = getattr(blocks.substructure, "model_log", None)
+        if callable(log):   # a multi-rate model's own signals, at its rate
+            groups["model_rate"] = {"arrays": log(), "attrs": {
+                "description": "the numerical model's signals at the model rate (multi-rate, thesis 2.2)",
+                "rate_divisor": int(cfg["structure"]["rate_divisor"]),
+                "model_dt": float(cfg["structure"]["rate_divisor"] * dt)}}
         if stream is not None:
             output = stream.close("aborted" if res.aborted else "completed", res.abort_reason, metrics=metrics,
                                   info=info, groups=groups)

@@ -125,7 +125,21 @@ def numerical_part(cfg: dict):
 
 
 def hybrid_substructure(cfg: dict, dt: float, setup, ground=None):
-    """The numerical substructure of a hybrid test, driving the setup's DOFs named in ``structure.interface``."""
+    """The numerical substructure of a hybrid test, driving the setup's DOFs named in ``structure.interface``; with
+    ``structure.rate_divisor`` r > 1 the model steps at r dt in a worker, behind a multi-rate wrapper (thesis 2.2)."""
+    st = cfg["structure"]
+    r = st["rate_divisor"]
+    if r > 1:
+        from ..substructure.multirate import MultiRateSubstructure
+
+        inner = _single_rate(cfg, r * dt, setup, ground)
+        return MultiRateSubstructure(inner, r, extrapolation=st["extrapolation"],
+                                     threaded=st["model_worker"] != "inline",
+                                     worker="process" if st["model_worker"] == "process" else "thread", dt=dt)
+    return _single_rate(cfg, dt, setup, ground)
+
+
+def _single_rate(cfg: dict, dt: float, setup, ground=None):
     st = cfg["structure"]
     interface = st["interface"]
     if ground is None:
