@@ -160,7 +160,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rate_divisor": Key("int", 1, "multi-rate: the model steps once every this many controller steps (thesis 2.2; "
                             "e.g. 4: a 1 kHz controller, a 250 Hz model), the targets extrapolated and interpolated "
                             "between", 1, 1000),
-        "model_worker": Key("str", "thread", "multi-rate: where the model's step runs while the controller keeps its "
+        "model_worker": Key("str", "process", "multi-rate: where the model's step runs while the controller keeps its "
                             "deadlines", choices=("thread", "process", "inline")),
         "extrapolation": Key("str", "quadratic", "multi-rate: the polynomial the targets are extrapolated with",
                              choices=("quadratic", "linear")),

@@ -547,7 +547,15 @@ class PhysicalLBCB(PlatformPlant):
         self._sig = np.array([noise.lvdt_mm, noise.sensor_mm, noise.load_cell_kN], dtype=float)
         self._st = np.zeros(2 + na)
         self._io = np.zeros(na + ns + na + 6 + 6 + na + na + 1 + na)
+        self._noise_rows = _NOISE_CHUNK
         self._pack()
+        self._bind_io()
+        self.fk_failures = 0
+        self.reset()
+
+    def _bind_io(self):
+        """The reading and true-value attributes: views into the packed I/O section."""
+        na, ns = self.platform.actuators.n, self.platform.sensors.n
         io = self._io
         o = 0
         self.lvdt = io[o:o + na]
@@ -567,15 +575,22 @@ class PhysicalLBCB(PlatformPlant):
         self.supply_pressure = io[o:o + 1]
         o += 1
         self.joint_strokes = io[o:o + na]
-        self.fk_failures = 0
-        self.reset()
+
+    def prepare(self, n_steps: int) -> None:
+        """The next run takes at most ``n_steps`` samples: make room for all of their noise, drawn at reset, so that
+        no step pays for it (the same sequence as drawn in chunks)."""
+        rows = max(_NOISE_CHUNK, int(n_steps) + 2)
+        if rows != self._noise_rows:
+            self._noise_rows = rows
+            self._pack()
+            self._bind_io()
 
     def _pack(self):
         """Move every buffer into one float array and one int array; the attributes become views into them."""
         na, ns = self.platform.actuators.n, self.platform.sensors.n
         names = ["x", "_AP", "_GP", "_a_act", "_b_act", "_a_s", "_b_s", "_L0", "_J0", "_g0", "_MP", "_CP", "_W",
                  "_aux", "_dring", "_cring", "_aring", "_dso", "_sig", "_io", "_st", "_noise"]
-        self._noise = np.zeros((_NOISE_CHUNK, 2 * na + ns))
+        self._noise = np.zeros((self._noise_rows, 2 * na + ns))
         arrays = [np.atleast_2d(getattr(self, n)) for n in names]
         assert len(arrays) == N_SECTIONS
         sizes = [a.size for a in arrays]
@@ -630,7 +645,7 @@ class PhysicalLBCB(PlatformPlant):
 
     def step(self, q_cmd: np.ndarray) -> None:
         """Apply the stroke commands (mm about home) for one sample, advance dt, take the next measurement."""
-        if self._I[C_NOISE] >= _NOISE_CHUNK:
+        if self._I[C_NOISE] >= self._noise_rows:
             self._refill_noise()
         _advance(q_cmd, self._F, self._I)
 

@@ -233,6 +233,15 @@ class SensorGainPlant:
         fn = getattr(self.inner, "prepare", None)
         if callable(fn):
             fn(n_steps)
+            self._bind()
+
+    def _bind(self) -> None:
+        """The inner plant's arrays (again: preparing a run may give the inner plant new ones)."""
+        inner = self.inner
+        self.lvdt, self.sensors, self.load_cells = inner.lvdt, inner.sensors, inner.load_cells
+        for name in ("pose", "force"):
+            if hasattr(inner, name):
+                setattr(self, name, getattr(inner, name))
 
     def lti(self):
         """The inner plant's LTI description (the sensor gains act on the external sensors, not on the strokes)."""

@@ -323,13 +323,26 @@ class RecordingPlant:
     def __init__(self, plant: PhysicalLBCB, n_steps: int):
         self.plant = plant
         self.dt = plant.dt
-        self.lvdt, self.sensors, self.load_cells = plant.lvdt, plant.sensors, plant.load_cells
-        self.pose, self.force, self.strokes = plant.pose, plant.force, plant.strokes
         na = len(plant.lvdt)
         n = int(n_steps) + 1
         self.extra = {"supply_pressure": np.zeros(n), "actuator_flow": np.zeros((n, na)),
                       "specimen_force": np.zeros((n, 6)), "column_state": np.zeros((n, 4))}
         self._k = 0
+
+    # The readings are the wrapped plant's own arrays, looked up each time: ``prepare`` may re-pack them.
+    lvdt = property(lambda self: self.plant.lvdt)
+    sensors = property(lambda self: self.plant.sensors)
+    load_cells = property(lambda self: self.plant.load_cells)
+    pose = property(lambda self: self.plant.pose)
+    force = property(lambda self: self.plant.force)
+    strokes = property(lambda self: self.plant.strokes)
+
+    def prepare(self, n_steps: int) -> None:
+        """The next run takes at most ``n_steps`` samples (ramps included): room for them in the plant and here."""
+        self.plant.prepare(n_steps)
+        n = int(n_steps) + 1
+        if n > len(self.extra["supply_pressure"]):
+            self.extra = {k: np.zeros((n,) + v.shape[1:]) for k, v in self.extra.items()}
 
     def reset(self) -> None:
         self.plant.reset()
@@ -384,7 +397,6 @@ def physical_hybrid_run(record: str = "elcentro_1940_ns", scale: float = 0.1, sp
     rec = RecordingPlant(plant, len(b.ground_accel))
     loop = HybridLoop(b.substructure, b.compensator, b.transforms, rec, b.ground_accel, dt,
                       b.platform.actuators.stroke_range)
-    rec.__init__(plant, len(b.ground_accel) + loop.extra_samples() + 2)   # room for the ramp after the test
     res = loop.run()
     mask = res.test_mask
     data = res.test_data
