@@ -52,6 +52,7 @@ from numba import njit
 
 from ..config import Key, check_options
 from ..errors import ConfigError, InterlockError
+from .wrapper import PlantWrapper
 
 __all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "daq_from_options", "GROUPS"]
 
@@ -272,7 +273,7 @@ def _fill_sequence(seq, start, noise, col0, cycle):
     return valid
 
 
-class DAQPlant:
+class DAQPlant(PlantWrapper):
     """A DAQ model around any plant (module docstring).
 
     Parameters
@@ -401,25 +402,6 @@ class DAQPlant:
               self._rbuf, self._rpos, self._delay, False, self._out)
         self._row += 1
         self._sample += 1
-
-    def monitors(self) -> dict:
-        """The inner plant's extra channels (the true readings of an LTI plant)."""
-        fn = getattr(self.inner, "monitors", None)
-        return dict(fn()) if callable(fn) else {}
-
-    def lti(self):
-        """The inner plant's LTI description (without the converters' quantization, noise and delays)."""
-        return self.inner.lti()
-
-    def design_model(self):
-        """The inner plant's design model (its ``design_model()``, else its ``lti()``), without the converters."""
-        fn = getattr(self.inner, "design_model", None)
-        return fn() if callable(fn) else self.inner.lti()
-
-    @property
-    def fk_failures(self) -> int:
-        """The inner plant's count of forward-kinematics failures (virtual LBCB), else 0."""
-        return getattr(self.inner, "fk_failures", 0)
 
     @property
     def applied_command(self) -> np.ndarray:

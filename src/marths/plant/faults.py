@@ -64,6 +64,7 @@ from numba import njit
 from ..blocks import Monitor, Signals
 from ..config import Key, check_options
 from ..errors import ConfigError
+from .wrapper import PlantWrapper
 
 __all__ = ["Fault", "FaultPlant", "FAULT_KINDS", "FAULT_KEYS", "faults_from_config"]
 
@@ -215,7 +216,7 @@ def _find_stroke_limits(plant):
     return None
 
 
-class FaultPlant:
+class FaultPlant(PlantWrapper):
     """A plant with injected faults around any plant (module docstring).
 
     Parameters
@@ -487,40 +488,11 @@ class FaultPlant:
 
     def monitors(self) -> dict:
         """The inner plant's extra channels and ``fault_active`` (one 0/1 column per fault, the current sample)."""
-        fn = getattr(self.inner, "monitors", None)
-        out = dict(fn()) if callable(fn) else {}
+        out = super().monitors()
         if self.faults:
             out["fault_active"] = Monitor(self.fault_active, self.fault_signals,
                                           "injected faults active at this sample (1) or not (0), one per [[faults]]")
         return out
-
-    def lti(self):
-        """The inner plant's LTI description (without the faults)."""
-        return self.inner.lti()
-
-    def design_model(self):
-        """The inner plant's design model (its ``design_model()``, else its ``lti()``), without the faults."""
-        fn = getattr(self.inner, "design_model", None)
-        return fn() if callable(fn) else self.inner.lti()
-
-    @property
-    def fk_failures(self) -> int:
-        return getattr(self.inner, "fk_failures", 0)
-
-    def __getattr__(self, name):
-        # the inner plants' other attributes (pose, force, strokes, supply_pressure, platform, ...), for reading;
-        # looked up through the chain of wrappers (.inner), e.g. a DAQPlant around the physical plant
-        if name.startswith("_") or name == "inner":
-            raise AttributeError(name)
-        plant = self.__dict__.get("inner")
-        for _ in range(16):
-            if plant is None:
-                break
-            try:
-                return getattr(plant, name)
-            except AttributeError:
-                plant = getattr(plant, "inner", None)
-        raise AttributeError(f"'{type(self).__name__}' object (and the plants inside it) has no attribute '{name}'")
 
 
 # --------------------------------------------------------------------------------------------------------------------

@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..kernels import dense_solve
+
 _CACHE = True
 
 
@@ -114,32 +116,7 @@ def solve6(M, rhs, x):
 
     Returns False when M is singular to working precision.
     """
-    n = M.shape[0]
-    for c in range(n):
-        p = c
-        big = abs(M[c, c])
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > big:
-                big = abs(M[r, c])
-                p = r
-        if big == 0.0:
-            return False
-        if p != c:
-            for k in range(n):
-                M[c, k], M[p, k] = M[p, k], M[c, k]
-            rhs[c], rhs[p] = rhs[p], rhs[c]
-        for r in range(c + 1, n):
-            f = M[r, c] / M[c, c]
-            if f != 0.0:
-                for k in range(c, n):
-                    M[r, k] -= f * M[c, k]
-                rhs[r] -= f * rhs[c]
-    for r in range(n - 1, -1, -1):
-        acc = rhs[r]
-        for k in range(r + 1, n):
-            acc -= M[r, k] * x[k]
-        x[r] = acc / M[r, r]
-    return True
+    return dense_solve(M, rhs, x, 0.0)
 
 
 @njit(cache=_CACHE)
