@@ -111,6 +111,40 @@ def test_guards_quiet_target_outlier_and_bounds():
     assert comp.coef[0, 0, 0] == pytest.approx(1.5, abs=1e-12) and comp.summary()["clipped_coefficients"] > 0
 
 
+def test_watchdog_rolls_back_and_freezes_when_the_adaptation_would_overdrive_the_specimen():
+    # a displacement sensor that slips (its gain falls from 1 to 0.5 between 6 and 11 s) on the 12 Hz plant whose
+    # inverse is the initial design: adaptation would learn the slip, doubling the command, so the true displacement
+    # becomes twice the target (measured: relative rms error of the true displacement 0.99 over the last 5 s). The
+    # watchdog sees the measured tracking degrade (0.048 and 0.114 against a best window of 0.0005), restores the
+    # coefficients of the best window and freezes: the true displacement stays on target (measured 0.00054)
+    w, z = 2 * np.pi * 12, 0.6
+    c0 = np.array([1.0, 2 * z / w, 1 / w**2, 0.0]).reshape(1, 1, 4)
+    A, B, C, _ = signal.cont2discrete(signal.tf2ss([w**2], [1, 2 * z * w, w**2]), DT, method="zoh")[:4]
+
+    def slipping(comp, n=24000):
+        x, u, y = np.zeros(A.shape[0]), np.zeros(1), np.zeros(1)
+        true, rs = np.zeros(n), np.zeros(n)
+        comp.reset()
+        for k in range(n):
+            t = k * DT
+            r = np.array([multisine(t)])
+            true[k] = (C @ x)[0]
+            y[0] = true[k] * (1.0 if t < 6 else max(0.5, 1 - 0.1 * (t - 6)))
+            comp.step(r, y, u)
+            x = A @ x + B[:, 0] * u[0]
+            rs[k] = r[0]
+        last = slice(n - 5000, n)
+        return np.std(true[last] - rs[last]) / np.std(rs[last])
+
+    dofs = Signals(("x",), "mm")
+    guarded = AdaptiveFeedforward(c0, DT, dofs=dofs, bound=2.0)
+    unguarded = AdaptiveFeedforward(c0, DT, dofs=dofs, bound=2.0, diverge=0.0)
+    assert slipping(guarded) < 0.005 and slipping(unguarded) > 0.5
+    s = guarded.summary()
+    assert s["rollbacks"] == 1 and 6.0 < s["frozen_at_s"] < 12.0
+    assert guarded.coef[0, 0, 0] == pytest.approx(1.0, abs=0.01) and unguarded.coef[0, 0, 0] > 1.8
+
+
 def test_bad_options_are_one_line():
     with pytest.raises(ConfigError, match="adapt_dofs"):
         AdaptiveFeedforward(np.zeros((1, 1, 4)), DT, dofs=Signals(("x",), "mm"), adapt_dofs=["y"])

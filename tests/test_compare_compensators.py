@@ -95,3 +95,29 @@ def test_every_run_record_holds_the_energy_error_monitor():
     assert e0["energy_error"] == pytest.approx(dof_space, rel=0.01)
     assert e0["energy_error"] < 0 and e0["hsem"] < -1.0 and e0["input_energy"] > 0
     assert abs(e1["energy_error"]) < 1e-3 * abs(e0["energy_error"])
+    # the EEI (2.117-2.123) of the whole model holds the HSEM (its experimental part) plus the loop's numerical
+    # energy errors: uncompensated the tracking errors dominate, EEI -2.818 against HSEM -2.746 (2.6 %); with the
+    # feedforward only the numerical part is left, -0.0205 (RK4 at 1024 Hz, the force held over each step)
+    assert e0["eei"] == pytest.approx(e0["hsem"], rel=0.08)
+    assert -0.06 < e1["eei"] < 0 and abs(e1["eei"]) > 100 * abs(e1["hsem"])
+    c = e0["eei_components"]
+    assert e0["eei_energy_error"] == pytest.approx(c["E_I"] - (c["E_K"] + c["E_D"] + c["E_S"] + c["E_E"]))
+
+
+def test_the_eei_replays_the_numerical_law_from_its_virgin_state():
+    # a bilinear spring loaded monotonically past yield: r = k d up to d_y = f_y / k, then f_y + alpha k (d - d_y)
+    import numpy as np
+
+    from marths.procedures.hybrid_test import _numerical_restoring
+    from marths.substructure.laws import Bilinear
+    from marths.substructure.models import StructuralModel
+
+    k, fy, alpha = 2.0, 3.0, 0.1
+    model = StructuralModel(np.eye(1), np.zeros((1, 1)), np.zeros((1, 1)), law=Bilinear(k, fy, alpha, size=1),
+                            B=np.eye(1))
+    model.law.force(np.array([5.0]))   # the run's own law, left in some state: the replay must not depend on it
+    d = np.linspace(0.0, 4.0, 41)
+    r = _numerical_restoring(model, d[:, None])[:, 0]
+    dy = fy / k
+    closed = np.where(d <= dy, k * d, fy + alpha * k * (d - dy))
+    assert np.max(np.abs(r - closed)) < 1e-9

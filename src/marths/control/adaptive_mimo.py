@@ -25,12 +25,18 @@ Guards (each counted in ``stats``): no update while the test is quiet (the regre
 times its own mean over the forgetting's memory: poor excitation makes the covariance blow up in the unexcited
 directions); no update on an
 a-priori error beyond ``outlier`` running standard deviations (a sensor spike, a stall); the covariance trace kept
-below ``p_max`` (forgetting without excitation would wind it up); and every coefficient kept inside a box about the
+below ``p_max`` (forgetting without excitation would wind it up); every coefficient kept inside a box about the
 initial design, |C_ijp - C0_ijp| <= ``bound`` * max_ij |C0_ijp| (an update that would leave it is clipped back), so a
-learned inverse can never drift into a command the rig cannot follow. Adaptation starts after ``start_s`` seconds.
+learned inverse can never drift into a command the rig cannot follow; and a watchdog on the result. The feedforward
+acts on the target only (a finite polynomial in its differences), so no update can make the rig's own loop unstable;
+an update destabilizes a hybrid test through the tracking it gives: a lag is negative damping of the substructure
+(thesis 2.4). So every ``window_s`` the tracking error of the learned DOFs relative to their target is measured, and a
+window ``diverge`` times worse than the best one, twice in a row (one spike is not a divergence), restores the
+coefficients that ran the best window and freezes the adaptation for the rest of the test (``stats``: rollbacks; windows with little motion are not judged). Adaptation
+starts after ``start_s`` seconds.
 
-Beside it (:func:`hinf_design`): a robust MIMO design from the same identification data, H-infinity mixed
-sensitivity by python-control's ``hinfsyn`` — not built yet.
+Beside it (:mod:`marths.control.robust`): a robust MIMO design from the same identification data, H-infinity mixed
+sensitivity (SLICOT SB10AD through python-control), compared with LQG/LTR on nominal and perturbed plants.
 """
 
 from __future__ import annotations
@@ -87,11 +93,16 @@ def retard(coef: np.ndarray, dt: float) -> np.ndarray:
 @njit(cache=True)
 def _adapt_step(r, y, u, hist_r, d_r, coef, theta, coef0, box, sos, zi_y, zi_u, yf, uf, hist_y, d_y, phi, P, Pphi,
                 u_prev, scale, dt, lam, excitation, outlier, p_max, adapt, stats, run, act, known, err, dist, dist0,
-                dist_f, zi_d, gamma, dscale):
+                dist_f, zi_d, gamma, dscale, win):
     n = r.shape[0]
     na = act.shape[0]
     nd = dist.shape[0]
     m = 4 * na + nd
+    # 0. the tracking of the learned DOFs over the watchdog's window
+    for a in range(na):
+        e = y[act[a]] - r[act[a]]
+        win[0] += e * e
+        win[1] += r[act[a]] * r[act[a]]
     # 1. filter the measurement and the command it answers (the previous one)
     _biquad_chain(sos, zi_y, y, yf)
     _biquad_chain(sos, zi_u, u_prev, uf)
@@ -209,6 +220,10 @@ ADAPTIVE_FF_KEYS = {
                         "supply)"),
     "disturbance_scale": Key("float", 1.0, "scale of the disturbance regressors (their typical deviation)", 0.0, 1e12,
                              lo_open=True),
+    "diverge": Key("float", 3.0, "watchdog: a window whose tracking error (relative to its target) is this many times "
+                   "the best window's restores the best window's coefficients and freezes the adaptation (0: off)",
+                   0.0, 1e6),
+    "window_s": Key("float", 1.0, "length of the watchdog's windows, s", 0.01, 1e6),
     "adapt_dofs": Key("strlist", None, "the DOFs whose columns of the inverse are learned (default: those the "
                       "numerical substructure drives; the others carry only sensor noise and keep the initial design)",
                       optional=True),
@@ -227,7 +242,8 @@ class AdaptiveFeedforward:
     def __init__(self, coef0: np.ndarray, dt: float, *, dofs=None, forgetting: float = 0.9995, filter_hz: float = 20.0,
                  filter_order: int = 2, scale_hz: float = 5.0, p0: float = 1e-2, p_max: float = 1.0,
                  excitation: float = 1e-3, outlier: float = 8.0, bound: float = 0.5, start_s: float = 0.5,
-                 adapt_dofs=None, disturbances=(), disturbance_scale: float = 1.0, plant=None):
+                 adapt_dofs=None, disturbances=(), disturbance_scale: float = 1.0, diverge: float = 3.0,
+                 window_s: float = 1.0, plant=None):
         from scipy import signal
 
         self.coef0 = np.ascontiguousarray(coef0, dtype=float)
@@ -280,9 +296,22 @@ class AdaptiveFeedforward:
         self._phi, self._Pphi = np.zeros(m), np.zeros(m)
         self.P = np.eye(m) * self.p0
         self._u_prev = np.zeros(n)
-        self.stats = np.zeros(6)
+        self.stats = np.zeros(7)
         self._run = np.zeros(3)
         self._k = 0
+        self.diverge = float(diverge)
+        self._window = max(1, int(round(window_s / self.dt)))
+        self._win = np.zeros(2)
+        self._init_watch()
+
+    def _init_watch(self) -> None:
+        self._win[:] = 0.0
+        self._best, self._good, self._r2_max = np.inf, None, 0.0
+        self._snap = (self.coef0.copy(), self.theta0.copy(), np.zeros_like(self.gamma))
+        self._frozen = False
+        self._bad = 0
+        self.frozen_at_s = None
+        self.tracking_windows = []
 
     def _bind_disturbances(self) -> None:
         """The plant monitors' arrays (fetched again at reset: preparing a run may give the plant new arrays)."""
@@ -312,9 +341,35 @@ class AdaptiveFeedforward:
             a[:] = 0.0
         self.P[:] = np.eye(self.P.shape[0]) * self.p0
         self._k = 0
+        self._init_watch()
+
+    def _watch(self) -> None:
+        """The watchdog, once a window: the tracking error of the learned DOFs relative to their target over the
+        window; windows with little motion (target energy below a tenth of the largest window's) are not judged.
+        Two windows in a row ``diverge`` times worse than the best one restore the coefficients that ran the best window and
+        freezes the adaptation."""
+        e2, r2 = self._win[0], self._win[1]
+        self._win[:] = 0.0
+        snap_of_window, self._snap = self._snap, (self.coef.copy(), self.theta.copy(), self.gamma.copy())
+        self._r2_max = max(self._r2_max, r2)
+        if self._frozen or self.diverge <= 0.0 or r2 <= 0.0 or r2 < 0.1 * self._r2_max:
+            return
+        ratio = float(np.sqrt(e2 / r2))
+        self.tracking_windows.append(ratio)
+        if ratio < self._best:
+            self._best, self._good = ratio, snap_of_window
+        bad = ratio > self.diverge * self._best and self._good is not None
+        self._bad = self._bad + 1 if bad else 0
+        if self._bad >= 2:     # two windows in a row: a divergence, not one spike
+            self.coef[:], self.theta[:], self.gamma[:] = self._good
+            self._frozen = True
+            self.stats[6] += 1.0
+            self.frozen_at_s = self._k * self.dt
 
     def step(self, r: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
         self._k += 1
+        if self._k % self._window == 0:
+            self._watch()
         if self.disturbances:
             o = 0
             for a in self._dist_src:
@@ -323,14 +378,15 @@ class AdaptiveFeedforward:
         _adapt_step(r, y, u, self._hist_r, self._d_r, self.coef, self.theta, self.coef0, self.box, self.sos,
                     self._zi_y, self._zi_u, self._yf, self._uf, self._hist_y, self._d_y, self._phi, self.P,
                     self._Pphi, self._u_prev, self.scale, self.dt, self.lam, self.excitation, self.outlier,
-                    self.p_max, self._k > self.start, self.stats, self._run, self._act, self._known, self._err,
-                    self._dist, self._dist0, self._dist_f, self._zi_d, self.gamma, self._dscale)
+                    self.p_max, self._k > self.start and not self._frozen, self.stats, self._run, self._act, self._known, self._err,
+                    self._dist, self._dist0, self._dist_f, self._zi_d, self.gamma, self._dscale, self._win)
 
     def summary(self) -> dict:
         """What the adaptation did: counts, and the learned change of the static and first-order coefficients."""
         s = self.stats
         return {"adapt_dofs": list(self.adapt_dofs), "updates": int(s[0]), "quiet_samples": int(s[1]), "outliers": int(s[2]), "covariance_clips": int(s[3]),
-                "samples": int(s[4]), "clipped_coefficients": int(s[5]),
+                "samples": int(s[4]), "clipped_coefficients": int(s[5]), "rollbacks": int(s[6]),
+                "frozen_at_s": self.frozen_at_s,
                 "coef0_abcd": self.coef0.copy(), "coef_abcd": self.coef.copy()}
 
 

@@ -406,7 +406,8 @@ def _energy(data, running, blocks) -> dict:
     out = {"energy_error": err, "input_energy": None, "hsem": None,
            "description": "HSEM (thesis 2.110-2.115), actuator coordinates: energy error (load-cell x stroke units; "
                           "< 0: the errors put energy in), input energy of the ground motion into the model, their "
-                          "ratio"}
+                          "ratio; EEI (2.117-2.123): the unbalanced energy of the whole substructured model, normalized by the "
+                          "same input energy, with its components E_I, E_K, E_D, E_S, E_E at the end of the record"}
     model = getattr(blocks.substructure, "model", None)
     M = getattr(model, "ground_mass", None)
     iota = getattr(model, "iota_matrix", None)
@@ -423,7 +424,56 @@ def _energy(data, running, blocks) -> dict:
     except ValueError:   # no input energy (a record at rest)
         return out
     out.update({"input_energy": float(idx.normalizer), "hsem": float(idx.value)})
+    out.update(_eei(data, running, model, p, state, n))
     return out
+
+
+def _numerical_restoring(model, U: np.ndarray) -> np.ndarray | None:
+    """The numerical substructure's restoring force r(u) along the displacement history ``U`` (samples, n):
+    K u plus the law's element forces B^T f(B u), the law replayed from its virgin state on a clone (so the run's
+    own law is not touched). None for a model without a K."""
+    K = getattr(model, "K", None)
+    if K is None:
+        return None
+    R = U @ np.asarray(K, float).T
+    law = getattr(model, "law", None)
+    if law is None:
+        return R
+    B = model.B_matrix()
+    replay = law.clone()
+    replay.reset()
+    D = U @ B.T
+    for k in range(U.shape[0]):
+        f, _ = replay.force(np.ascontiguousarray(D[k]))
+        R[k] += B.T @ f
+        replay.commit()
+    return R
+
+
+def _eei(data, running, model, p, state, n) -> dict:
+    """The energy error index (thesis 2.117-2.123, :func:`marths.metrics.assessment.eei`) of the whole
+    substructured model: input energy of the ground motion minus the kinetic, damping and strain energies of the
+    numerical model and the work of the measured forces on the measured displacements (setup DOFs: by virtual work
+    f^T y = (T f)^T u_if, the work fed into the model's interface DOFs). Numerical integration errors and tracking
+    errors both show in it; HSEM is its experimental part. Empty when the model has no M, C, K."""
+    M, C = getattr(model, "M", None), getattr(model, "C", None)
+    if M is None or state.shape[1] < 2 * n or "restoring_force" not in data or "measured" not in data:
+        return {}
+    U, V = state[:, :n], state[:, n:2 * n]
+    R = _numerical_restoring(model, U)
+    f = np.asarray(data["restoring_force"])[running]
+    y = np.asarray(data["measured"])[running]
+    if R is None or f.shape != y.shape or not (np.all(np.isfinite(f)) and np.all(np.isfinite(y))):
+        return {}
+    from ..metrics.assessment import eei
+
+    try:
+        idx = eei(M, np.zeros_like(M) if C is None else C, U, V, R, p, r_meas=f, u_meas=y)
+    except ValueError:   # no input energy
+        return {}
+    last = {k: float(v[-1]) for k, v in idx.components.items()}
+    return {"eei": float(idx.value), "eei_energy_error": float(idx.energy_error[-1]),
+            "eei_components": last}
 
 
 def _hysteresis(data, channels, path, title, dof):
