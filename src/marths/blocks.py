@@ -103,7 +103,11 @@ class Substructure(Protocol):
     ``ag_next`` are rows of the ground motion, one entry per component (``ag[0]`` with one component).
 
     Optional: ``driven`` (names of the setup DOFs it drives; the others are held at zero and reported as cross-talk)
-    and ``dt`` (checked against the loop's).
+    and ``dt`` (checked against the loop's). A substructure that lives elsewhere (a remote client, e.g. OpenSees
+    through ``marths site``) may also have ``start()`` (called once after the last reset, before the first step of
+    the test: the warm-up calls come before it), ``finished`` (true when it ends the test: the loop ramps out as at
+    the end of a record, ``finish_reason`` saying why), ``fault`` (a non-empty reason aborts the test through the
+    interlocks, e.g. a client that vanished) and ``close()`` (called when the loop ends, whatever the outcome).
 
     The loop reads ``target``, ``state`` (and the setup's ``y``, ``f``) as the same array objects for the whole run:
     write into them (``target[:] = ...``), never rebind them.
@@ -183,6 +187,13 @@ class Plant(Protocol):
     overwritten in place. Optional: ``monitors()`` (extra channels to record), ``lti()`` (python-control system from
     q to the strokes, possibly followed by the forces) and ``design_model()`` (q -> strokes, what a model-based
     design uses; default the first outputs of ``lti()``).
+
+    Optional health (a plant whose readings can go bad by themselves: a network target, a hardware link):
+    ``health()`` returns None while the readings can be trusted, else ``(name, reason)``: the loop checks it every
+    running step and trips the plant-health interlock (``[interlocks] plant_health``, hold by default) with that name
+    and reason (the network plant: ``stale-data``). ``report()`` returns a dict of what the plant says of the run
+    (stored in the record's ``info.plant.report``). ``remote = True``: the plant runs elsewhere, so the DAQ model and
+    the faults of the configuration are applied there, not wrapped around it here.
     """
 
     dt: float

@@ -107,6 +107,20 @@ def lti_plant(options, ctx):
     return lti_plant_factory(options, ctx)
 
 
+def network_plant(options, ctx):
+    """The network plant: the plant runs on a target (``marths target``, a lab's real-time box) over UDP."""
+    from .net.udp import network_plant_factory
+
+    return network_plant_factory(options, ctx)
+
+
+def visa_daq_plant(options, ctx):
+    """A Keysight 34970A/DAQ970A-family DAQ over VISA (pyvisa): D/A commands, scanned LVDTs and load cells."""
+    from .plant.drivers.visa_daq import visa_daq_factory
+
+    return visa_daq_factory(options, ctx)
+
+
 # ----------------------------------------------------------------------------------------------------- substructures
 def structure_factory(options, ctx):
     from .procedures.structures import hybrid_substructure
@@ -172,6 +186,16 @@ def _register_all():
     register("plant", "physical", physical_plant, doc=physical_plant.__doc__.split("\n")[0])
     register("plant", "lti", lti_plant, keys=LTI_PLANT_KEYS,
              doc="any SISO/MIMO LTI model of command -> displacement with a specimen and control-structure interaction")
+    from .net.udp import NETWORK_KEYS
+
+    register("plant", "network", network_plant, keys=NETWORK_KEYS,
+             doc="a plant served in another process or on a lab's real-time box over UDP ('marths target'; "
+                 "docs/network.md)")
+    from .plant.drivers.visa_daq import VISA_DAQ_KEYS
+
+    register("plant", "visa-daq", visa_daq_plant, keys=VISA_DAQ_KEYS,
+             doc="a Keysight 34970A/DAQ970A-family SCPI DAQ over VISA: not real-time, a pseudo-dynamic test "
+                 "(docs/hardware.md)")
     for name, doc in (("sdof", "the Chapter 7 SDOF (7.5)-(7.21)"),
                       ("shear-building", "n-story shear building, linear, bilinear or Bouc-Wen stories"),
                       ("matrices", "M, K (C) from a file or from the configuration"),

@@ -168,6 +168,13 @@ def _overrides(args) -> dict:
     put("structure", "integrator", getattr(args, "integrator", None))
     put("compensation", "controller", getattr(args, "controller", None))
     put("setup", "kind", getattr(args, "setup", None))
+    if getattr(args, "target", None) is not None:   # --target HOST:PORT: the network plant (docs/network.md)
+        if o.get("plant", {}).get("model", "network") != "network":
+            from .errors import ConfigError
+
+            raise ConfigError(f"--target {args.target} drives the network plant; --plant {o['plant']['model']} runs "
+                              "here (give --plant network, or leave --plant out)")
+        put("plant", "model", "network")
     return o
 
 
@@ -246,6 +253,11 @@ def _print_table(result) -> None:
         print(f"  paced against the wall clock: {t['deadline_misses']} deadlines missed (longest run "
               f"{t.get('longest_miss_run')}), lateness p99 {_fmt(t.get('lateness_us_p99'), '.1f')} us, compute "
               f"p99.9 {_fmt(t.get('compute_us_p999'), '.1f')} us of the {1e6 * s['dt']:g} us period")
+    net = s.get("plant_report") or {}
+    if "stale" in net and "target" in net:   # the network plant (docs/network.md)
+        print(f"  network target {net['target']}: {net['sent']} commands, {net['stale']} stale samples ({net['lost']} "
+              f"lost, {net['late']} late, {net['malformed']} refused), round trip median "
+              f"{_fmt(net['rtt_us_median'], '.1f')} us, p99 {_fmt(net['rtt_us_p99'], '.1f')} us")
     ex = s.get("executive", {})
     if ex.get("interlock"):
         print(f"  executive: {ex.get('state')} ({ex.get('interlock')}); states: "
@@ -263,6 +275,10 @@ def cmd_run(args) -> int:
     from .procedures.hybrid_test import run
 
     cfg = load_config(args.config, _overrides(args))
+    if getattr(args, "target", None) is not None:
+        from .net.udp import with_target
+
+        cfg = with_target(cfg, args.target)
     _notes(args)
     _announce_compile(args)
     _say(args, _banner(cfg))
@@ -271,6 +287,38 @@ def cmd_run(args) -> int:
         _emit("run", dict(result.summary), files=[result.output, *result.figures], config=cfg,
               timing=_run_timing(result))
     else:
+        _print_table(result)
+    return 2 if result.aborted else 0
+
+
+def cmd_site(args) -> int:
+    """Serve the experimental side of a test to one OpenFresco client (OpenSees genericClient)."""
+    from .config import load_config
+    from .procedures.site import serve
+
+    o = _overrides(args)
+    for key in ("host", "port", "mode"):
+        v = getattr(args, key, None)
+        if v is not None:
+            o.setdefault("site", {})[key] = v
+    cfg = load_config(args.config, o)
+    _notes(args)
+    _announce_compile(args)
+
+    def listening(host, port):   # always said (on stderr): a client needs the port, --port 0 picks one
+        sys.stderr.write(f"marths site: listening on {host}:{port} ({cfg['site']['mode']} mode; the experimental "
+                         f"side: {cfg['setup']['kind']} setup, {cfg['plant']['model']} plant, "
+                         f"{cfg['compensation']['mode']} compensation)\n")
+        sys.stderr.flush()
+
+    result = serve(cfg, on_listen=listening)
+    site = result.summary["site"]
+    if args.json:
+        _emit("site", dict(result.summary), files=[result.output, *result.figures], config=cfg,
+              timing=_run_timing(result))
+    else:
+        _say(args, f"marths site: client {site['client']}: {site['trials']} trial displacements, "
+                   f"{site['commits']} commits, {site['refused']} messages refused; {site['ended']}")
         _print_table(result)
     return 2 if result.aborted else 0
 
@@ -412,6 +460,40 @@ def _compare_row(result, dof: str) -> dict:
                 "crosstalk_peak": max(cross.values()) if cross else None,
                 "stable": finite and not result.aborted})
     return row
+
+
+# ------------------------------------------------------------------------------------------------------ target
+def cmd_target(args) -> int:
+    """Serve the plant of a configuration over UDP to 'marths run --plant network --target HOST:PORT'."""
+    from .config import load_config
+    from .errors import ConfigError
+    from .procedures.target import serve
+
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port {args.port} is out of range [0, 65535] (0: any free port)")
+    o = _overrides(args)
+    o.pop("output", None)
+    cfg = load_config(args.config, o)
+    _notes(args)
+    _announce_compile(args)
+
+    def listening(host, port, d):   # always said, once: a client needs the port (--port 0 picks one)
+        out = sys.stderr if args.json else sys.stdout
+        out.write(f"marths target: listening on {host}:{port} (protocol {d['protocol']}, {d['plant']} plant, "
+                  f"{d['actuators']} actuators, {d['sensors']} sensors, {d['load_cells']} load cells, dt = "
+                  f"{1e3 * d['dt']:g} ms)\n")
+        out.flush()
+
+    res = serve(cfg, args.host, args.port, max_idle_s=args.max_idle_s, drop=args.drop, delay_ms=args.delay_ms,
+                faults_from_s=args.faults_from, fault_seed=args.fault_seed, on_listen=listening,
+                log=(lambda s: None) if args.quiet else None)
+    if args.json:
+        _emit("target", res, config=cfg, timing={"wall_s": res["wall_s"]})
+        return 0
+    print(f"marths target: stopped ({res['stopped']}) after {res['sessions']} sessions, {res['commands']} commands, "
+          f"{res['refused']} datagrams refused" + (f", {res['dropped']} replies dropped and {res['delayed']} delayed "
+                                                   "(fault injection)" if args.drop or args.delay_ms else ""))
+    return 0
 
 
 # ---------------------------------------------------------------------------------------------------- simulate
@@ -925,7 +1007,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--compensation", help="outer-loop compensation: none, ff, ff+fb (default), lti, or a plug-in")
     r.add_argument("--controller", help="controller file from 'marths design' (compensators designed from data)")
     r.add_argument("--setup", help="setup: platform (default), actuators, coupler2, planar3, or a plug-in")
-    r.add_argument("--plant", help="plant: identified (default) or physical virtual LBCB, lti, or a plug-in")
+    r.add_argument("--plant", help="plant: identified (default) or physical virtual LBCB, lti, network, or a "
+                   "plug-in")
+    r.add_argument("--target", metavar="HOST:PORT", help="the network plant's target ('marths target' or a lab's "
+                   "real-time box, docs/network.md); implies --plant network")
     r.add_argument("--specimen", help="specimen of the virtual LBCB: linear (default) or steel-column (physical "
                    "plant)")
     r.add_argument("--integrator", help="integration scheme of the numerical substructure (default rk4; "
@@ -936,6 +1021,36 @@ def build_parser() -> argparse.ArgumentParser:
                    "(SCHED_FIFO, locked memory, a CPU of its own; docs/realtime.md)")
     _writes(r, "the record and the figures")
     r.set_defaults(func=cmd_run)
+
+    tg = sub.add_parser("target", help="serve a plant over UDP to 'marths run --plant network' (the real-time "
+                        "network target)",
+                        description="Serve the plant of a test (its [plant] model: identified, physical, lti or a "
+                        "plug-in, with its [daq] and [[faults]]) to one network client at a time over UDP, in the "
+                        "message of docs/network.md (protocol version 1): a hello resets the plant, each command "
+                        "advances it one sample and is answered with its readings and a status word. Prints "
+                        "'marths target: listening on HOST:PORT ...' once listening; stops on SIGTERM or Ctrl-C, or "
+                        "after --max-idle-s without a datagram.")
+    tg.add_argument("config", nargs="?", help="TOML test description (the same file the client runs)")
+    tg.add_argument("--port", type=int, default=47300, help="UDP port (default 47300; 0: any free port, printed)")
+    tg.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, loopback only)")
+    tg.add_argument("--max-idle-s", type=float, help="stop after this many seconds without a datagram (default: "
+                    "never)")
+    tg.add_argument("--plant", help="plant served: identified (default), physical, lti or a plug-in")
+    tg.add_argument("--specimen", help="specimen of the virtual LBCB: linear (default) or steel-column")
+    tg.add_argument("--setup", help="setup the plant is built for (default platform)")
+    tg.add_argument("--seed", type=int, help="seed of the plant's sensor noise (default 0)")
+    tg.add_argument("--drop", type=float, default=0.0, help="fault injection: drop each reply with this "
+                    "probability, 0-1 (default 0)")
+    tg.add_argument("--delay-ms", type=float, default=0.0, help="fault injection: send each reply that is not "
+                    "dropped this many ms late (default 0)")
+    tg.add_argument("--faults-from", type=float, default=0.0, metavar="S", help="fault injection: from this time "
+                    "of each session's plant time, s (default 0: from the first command)")
+    tg.add_argument("--fault-seed", type=int, default=0, help="seed of the dropped replies (default 0)")
+    tg.add_argument("--json", action="store_true", help="print one JSON object on stdout when it stops (the "
+                    "listening line then goes to stderr)")
+    tg.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr (the listening line is "
+                    "still printed)")
+    tg.set_defaults(func=cmd_target)
 
     cmp_ = sub.add_parser("compare", help="run several compensators on the same test (default none, ff, ff+fb: "
                           "Tables 7.2/7.3)",
@@ -956,6 +1071,27 @@ def build_parser() -> argparse.ArgumentParser:
             "compensators: {name: {npae_pct, nrmse_pct, delay_ms, fei_amplitude, fei_phase_deg, stable, ...}}, figure, "
             "command, version, files, config}")
     cmp_.set_defaults(func=cmd_compare)
+
+    st = sub.add_parser("site", help="serve the experimental side of a test to OpenSees (genericClient) over "
+                        "OpenFresco's protocol", description="Listen for one OpenFresco client (OpenSees's "
+                        "genericClient element, openseespy included) and serve it the experimental side of a test: "
+                        "setup, compensator, plant, executive and record, as in 'marths run'. Each trial "
+                        "displacement is imposed (step: ramp and hold; realtime: one loop step) and the measured "
+                        "forces go back. Default: the Chapter 7 test's u_x (mm, kN) to a one-DOF client "
+                        "(docs/openfresco.md).")
+    st.add_argument("config", nargs="?", help="TOML test description; its [site] section maps the client's DOFs "
+                    "('marths config')")
+    st.add_argument("--port", type=int, help="TCP port (default 8090; 0: any free port, printed)")
+    st.add_argument("--host", help="address to listen on (default 127.0.0.1, loopback only)")
+    st.add_argument("--mode", choices=("step", "realtime"), help="step (ramp and hold each trial, default) or "
+                    "realtime (each trial one loop step)")
+    st.add_argument("--plant", help="plant (default identified)")
+    st.add_argument("--compensation", help="outer-loop compensation (default ff+fb)")
+    st.add_argument("--seed", type=int, help="seed of the plant's sensor noise (default 0)")
+    _writes(st, "the record and the figures", json_help="print one JSON object on stdout: the run summary of "
+            "'marths run --json' with 'site' (client, sizes, dofs, map, stiffness, actions, trials, commits, "
+            "refused, ended)")
+    st.set_defaults(func=cmd_site)
 
     sm = sub.add_parser("simulate", help="run the numerical model alone under a record (reference response)",
                         description="Integrate the reference structure under a ground motion with any integrator "
@@ -1092,7 +1228,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _COMMANDS = ("run", "compare", "simulate", "identify", "design", "calibrate", "kinematics", "capacity",
-             "plant-check", "inspect", "plot", "config")
+             "plant-check", "inspect", "plot", "config", "target", "site")
 
 
 def main(argv=None) -> int:

@@ -134,6 +134,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                              0, 10**9),
         "move_eps": Key("float", 1e-3, "a command moves when it changes by more than this per step, stroke units",
                         0.0, INF, lo_open=True),
+        "plant_health": Key("str", "hold", "action when the plant reports that its readings cannot be trusted (its "
+                            "health(): the network plant's stale data or its target's interlock)",
+                            choices=ACTION_CHOICES),
         "deadline": Key("str", "hold", "action of the deadline watchdog (deadline_misses consecutive misses of a "
                         "paced run)", choices=ACTION_CHOICES),
         "deadline_misses": Key("int", 10, "consecutive deadline misses that trip the watchdog (0: never)", 0,
@@ -297,6 +300,31 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sigma_u2_mm2": Key("float", 7e-5, "Kalman filter: translation variance, mm^2", 0.0, INF, lo_open=True),
         "sigma_theta2_deg2": Key("float", 2e-6, "Kalman filter: rotation variance, deg^2", 0.0, INF, lo_open=True),
         "q": Key("float", 10.0, "Kalman filter: R_v = q Q_w", 0.0, INF, lo_open=True),
+    },
+    "site": {
+        "host": Key("str", "127.0.0.1", "marths site: the address it listens on (loopback unless you say otherwise)"),
+        "port": Key("int", 8090, "marths site: the TCP port (0: any free port, printed when listening)", 0, 65535),
+        "mode": Key("str", "step", "marths site: step (each trial displacement ramped and held, pseudo-dynamic) or "
+                    "realtime (each trial advances the loop one step)", choices=("step", "realtime")),
+        "dofs": Key("strlist", None, "the setup DOFs the client drives (default: the first one, u_x for the LBCB)",
+                    optional=True),
+        "map": Key("matrix", None, "rows (one per site DOF) of the client DOFs' weights: setup target = map x client "
+                   "displacement (default: identity for as many client DOFs as site DOFs, the relative displacement "
+                   "[-1, 1] for a two-node client)", optional=True),
+        "length_scale": Key("float", 1.0, "setup length unit per client length unit (25.4 for a client in inches "
+                            "and a setup in mm)", 0.0, INF, lo_open=True),
+        "force_scale": Key("float", 1.0, "client force unit per setup force unit (e.g. 1000 for a client in N and a "
+                           "setup in kN)", 0.0, INF, lo_open=True),
+        "stiffness": Key("matrix", None, "the specimen's stiffness at the site DOFs, setup units (default: the "
+                         "plant's specimen stiffness K at those DOFs when the plant knows it)", optional=True),
+        "ramp_steps": Key("int", 64, "step mode: controller steps of the ramp to each trial displacement", 1, 100000),
+        "hold_steps": Key("int", 32, "step mode: controller steps held at each trial before the force is read",
+                          0, 100000),
+        "client_timeout_s": Key("float", 60.0, "the longest wait for the client's next message, s (then the test "
+                                "aborts)", 0.0, 1e6, lo_open=True),
+        "wait_s": Key("float", 600.0, "the longest wait for a client to connect, s", 0.0, 1e6, lo_open=True),
+        "max_duration_s": Key("float", 300.0, "room of the record, s of loop time (the test ends there; about 0.5 MB per s at 1024 Hz for the LBCB)", 0.0, 1e5,
+                              lo_open=True),
     },
     "output": {
         "dir": Key("str", "marths_output", "folder for the record (HDF5) and the figures"),

@@ -11,8 +11,9 @@ States::
 
 * An **interlock** is a predicate evaluated every step that returns an action: continue, hold or abort. The built-in
   ones: per-actuator stroke (the setup's inverse), velocity and force (load-cell capacity) limits, a tracking-error
-  limit per DOF, non-finite readings, stuck sensors (a reading that does not change while the commands move), and
-  the deadline watchdog (N consecutive misses). Each has its action in ``[interlocks]``.
+  limit per DOF, non-finite readings, stuck sensors (a reading that does not change while the commands move), the
+  plant's own health (an optional ``plant.health()``: e.g. the network plant's stale data) and the deadline
+  watchdog (N consecutive misses). Each has its action in ``[interlocks]``.
 * **Holding** and **ramp-out** never step the commands: from the last command sent, its rate is limited to
   ``ramp_rate`` and brought to zero with at most ``ramp_accel`` (a trapezoidal velocity profile per actuator), so the
   specimen stays loaded where it is (``unload = true`` then ramps it to home, with the same limits). The substructure
@@ -152,6 +153,7 @@ class ExecutivePolicy:
     non_finite: int = ABORT
     stuck: int = ABORT
     deadline: int = HOLD
+    plant_health: int = HOLD                     # the plant's health() reports a fault (stale network data, ...)
     velocity_limit: np.ndarray | None = None     # per actuator; default the setup's velocity capacities
     force_limit: np.ndarray | None = None        # per load cell; default the setup's force capacities
     tracking_limit: np.ndarray | None = None     # per DOF; default none (inf)
@@ -192,7 +194,7 @@ def policy_from_config(cfg: dict, setup) -> ExecutivePolicy:
     return ExecutivePolicy(
         stroke=ACTIONS[il["stroke"]], velocity=ACTIONS[il["velocity"]], force=ACTIONS[il["force"]],
         tracking=ACTIONS[il["tracking"]], non_finite=ACTIONS[il["non_finite"]], stuck=ACTIONS[il["stuck_sensor"]],
-        deadline=ACTIONS[il["deadline"]],
+        deadline=ACTIONS[il["deadline"]], plant_health=ACTIONS[il["plant_health"]],
         velocity_limit=vec(vel, na, "interlocks.velocity_limit"),
         force_limit=vec(frc, len(setup.load_cell_channels), "interlocks.force_limit"),
         tracking_limit=t, stuck_samples=int(il["stuck_samples"]), move_eps=float(il["move_eps"]),

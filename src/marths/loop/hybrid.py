@@ -6,8 +6,9 @@ Order of one step k (dt apart), as on the real-time target:
 1. read the DAQ sample k (plant arrays) and transform it: measured DOFs y_k and restoring forces f_k (setup.measure);
 2. running: the compensator turns the target r_k of the substructure and y_k into the command u_k (setup's DOFs), the
    setup's inverse turns u_k into actuator commands q_k; holding or ramping out: q_k comes from the ramp instead;
-3. the interlocks look at the step (stroke, velocity, force, tracking error, non-finite and stuck readings, the
-   deadline watchdog, the operator's requests); a trip replaces q_k by the first sample of the ramp to rest;
+3. the interlocks look at the step (the plant's health, stroke, velocity, force, tracking error, non-finite and stuck
+   readings, the deadline watchdog, the operator's requests); a trip replaces q_k by the first sample of the ramp to
+   rest;
 4. the plant applies q_k and returns sample k+1; running, the substructure advances to k+1 with the ground
    accelerations at t_k and t_k+1 and f_k (frozen while holding or ramping);
 5. the clock waits for the next deadline (wall clock) or not (free-running); the record is streamed in the slack.
@@ -266,6 +267,9 @@ class HybridLoop:
             comp.reset()
             plant.reset()
             setup.reset()
+            start = getattr(sub, "start", None)
+            if callable(start):   # a substructure that connects to something (a remote client) starts here
+                start()
         except InterlockError as exc:
             return self._nothing(rec, step_ns, f"before the first step: {exc}")
         except Exception as exc:  # a block that fails on its first call: say which error, record nothing
@@ -293,10 +297,13 @@ class HybridLoop:
         stuck_n = int(pol.stuck_samples)
         tracking_on = bool(np.any(np.isfinite(e_lim)))
         monitors = [(rec[name], mon.array) for name, mon in plant_monitors(plant).items()]
+        health = getattr(plant, "health", None)       # optional: None while the readings can be trusted
+        health = health if callable(health) and pol.plant_health != exe.CONTINUE else None
         r_t, r_ag, r_r, r_u, r_y = rec["time"], rec["ground_accel"], rec["target"], rec["command"], rec["measured"]
         r_q, r_l, r_s, r_lc, r_f = (rec["actuator_command"], rec["actuator_stroke"], rec["sensor_stroke"],
                                     rec["load_cell"], rec["restoring_force"])
         r_x, r_st, r_tm = rec["substructure_state"], rec["executive_state"], rec["step_timing"]
+        ends = hasattr(sub, "finished")      # a substructure that ends the test itself (a remote client)
         ag = self.ag
         ag_next = np.ascontiguousarray(np.vstack([ag[1:], ag[-1:]]))
         y, f = setup.y, setup.f  # updated in place by setup.measure
@@ -350,7 +357,11 @@ class HybridLoop:
                             s = min(1.0, (ramp_k + 1) / ramp_in) if ramp_in else 1.0
                             s = s * s * (3.0 - 2.0 * s)        # smooth step from the held command
                             q[:] = q_prev + s * (q - q_prev)
-                        if not ok:
+                        sick = health() if health is not None else None
+                        if sick is not None:
+                            trip, name = pol.plant_health, str(sick[0])
+                            why = f"{sick[1]} at t = {k * dt:.3f} s"
+                        elif not ok:
                             trip, name = pol.non_finite, "non-finite"
                             why = f"non-finite reading from {_first_bad(plant)} at t = {k * dt:.3f} s"
                         elif bad >= 0:
@@ -369,6 +380,8 @@ class HybridLoop:
                     req, req_why = ex.take_request()
                     if req > trip:
                         trip, name, why = req, "operator", req_why or "operator request"
+                    if ends and sub.fault:   # the cause of whatever else this step trips (a target frozen mid-motion)
+                        trip, name, why = exe.ABORT, "substructure", sub.fault
                     if consecutive >= pol.deadline_misses > 0 and pol.deadline > trip:
                         trip, name = pol.deadline, "deadline"
                         why = f"{consecutive} consecutive deadlines missed at t = {k * dt:.3f} s"
@@ -441,6 +454,9 @@ class HybridLoop:
                                 ex.go(exe.RUNNING, k + 1, dt, "ramped in")
                         if j >= n:
                             ex.go(exe.RAMP_OUT, k + 1, dt, "end of the record")
+                            ramp_k = 0
+                        elif ends and sub.finished:
+                            ex.go(exe.RAMP_OUT, k + 1, dt, getattr(sub, "finish_reason", "") or "the substructure ended the test")
                             ramp_k = 0
                     if delay is not None:
                         d = delay(k)

@@ -94,6 +94,25 @@ def _make(kind: str, cfg: dict, ctx: BuildContext):
     return entry.factory(opts, ctx)
 
 
+def make_plant(cfg: dict, ctx: BuildContext):
+    """The plant of ``[plant] model`` (``ctx.setup`` built), behind the DAQ model of ``[daq]`` and the faults of
+    ``[[faults]]``. A remote plant (``remote = True``: the network plant) is not wrapped here: its DAQ model and
+    faults are applied where it runs (``marths target`` builds them with this same function)."""
+    plant = _make("plant", cfg, ctx)
+    if getattr(plant, "remote", False):
+        return plant
+    if daq_enabled(cfg):
+        from ..plant.daqmodel import daq_from_options
+
+        daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
+        plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
+    if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
+        from ..plant.faults import faults_from_config
+
+        plant = faults_from_config(cfg["faults"], plant, cfg["loop"]["dt"])
+    return plant
+
+
 def record_label(cfg: dict) -> str:
     """The record's name (components joined with '+')."""
     names = cfg["record"]["name"]
@@ -105,7 +124,9 @@ def record_label(cfg: dict) -> str:
 
 def build(config=None, overrides: dict | None = None, *, setup=None, plant=None, substructure=None,
           compensator=None) -> Blocks:
-    """Validate the configuration and build every block of the test; a block given as an object is used as is."""
+    """Validate the configuration and build every block of the test; a block given as an object is used as is.
+    ``substructure`` may also be a callable ``f(ctx)`` that builds it from the setup and plant built here
+    (``ctx.setup``, ``ctx.plant``; ``marths site`` builds its remote client so)."""
     cfg = load_config(config, overrides)
     dt = cfg["loop"]["dt"]
     rec = cfg["record"]
@@ -115,19 +136,13 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
     ground = ground_signals(ag.shape[1], rec["units"])
     ctx = BuildContext(cfg, dt, ground=ground)
     ctx.setup = setup if setup is not None else _make("setup", cfg, ctx)
-    if plant is None:
-        plant = _make("plant", cfg, ctx)
-        if daq_enabled(cfg):
-            from ..plant.daqmodel import daq_from_options
-
-            daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
-            plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
-        if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
-            from ..plant.faults import faults_from_config
-
-            plant = faults_from_config(cfg["faults"], plant, dt)
-    ctx.plant = plant
-    ctx.substructure = substructure if substructure is not None else _make("substructure", cfg, ctx)
+    ctx.plant = plant if plant is not None else make_plant(cfg, ctx)
+    plant = ctx.plant
+    if substructure is None:
+        substructure = _make("substructure", cfg, ctx)
+    elif callable(substructure) and not hasattr(substructure, "step"):   # built from the setup and plant
+        substructure = substructure(ctx)
+    ctx.substructure = substructure
     info: dict = {}
     mode = cfg["compensation"]["mode"]
     if compensator is None:
@@ -194,14 +209,28 @@ def _with_controller(cfg: dict, out: dict) -> dict:
     return out
 
 
-def _plant_info(plant) -> dict:
+def _plant_info(plant, report: dict | None = None) -> dict:
     """What a physics-based plant knows about the run beyond the recorded channels."""
     out = {"model": type(plant).__name__}
     for name in ("column_peak_z", "specimen_work", "min_supply_pressure", "valve_saturation"):
         v = getattr(plant, name, None)
         if v is not None:
             out[name] = np.asarray(v).tolist()
+    if report:
+        out["report"] = report
     return out
+
+
+def plant_report(plant) -> dict:
+    """What a plant says of the run it took part in (its optional ``report()``: the network plant's loss, lateness
+    and round-trip figures), or nothing."""
+    fn = getattr(plant, "report", None)
+    if not callable(fn):
+        return {}
+    try:
+        return dict(fn() or {})
+    except Exception as exc:  # a report that fails must not lose the record
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def active_dofs(blocks: Blocks, data: dict) -> list[str]:
@@ -301,6 +330,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     assessment = _assessment(data, running, dofs, active, dt)
     energy = _energy(data, running, blocks)
     timing = res.timing(dt)
+    report = plant_report(blocks.plant)
     executive_info = {"state": res.state, "interlock": res.interlock, "reason": res.abort_reason,
                       "trail": res.trail}
     output, figures = None, []
@@ -311,7 +341,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         out_dir = Path(cfg["output"]["dir"])
         info.update({"assessment": assessment, "energy": energy, "timing": timing, "aborted": res.aborted, "abort_reason": res.abort_reason,
                      "steps": res.steps, "samples": res.samples, "executive": executive_info,
-                     "fk_failures": getattr(blocks.plant, "fk_failures", 0), "plant": _plant_info(blocks.plant),
+                     "fk_failures": getattr(blocks.plant, "fk_failures", 0), "plant": _plant_info(blocks.plant, report),
                      "active_dofs": active})
         groups = _embedded(cfg, blocks.compensator)
         log = getattr(blocks.substructure, "model_log", None)
@@ -353,6 +383,8 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         "samples": res.samples,
         "executive": {"state": res.state, "interlock": res.interlock, "trail": res.trail},
     }
+    if report:
+        summary["plant_report"] = report
     if res.aborted:
         summary["aborted"] = res.abort_reason
     design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
