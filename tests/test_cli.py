@@ -69,15 +69,3 @@ def test_compare_runs_the_three_modes(tmp_path):
     assert [d[m]["compensation"] for m in ("none", "ff", "ff+fb")] == ["none", "ff", "ff+fb"]
     assert d["none"]["metrics"]["ux"]["npae_pct"] > d["ff"]["metrics"]["ux"]["npae_pct"]
     assert d["figure"].endswith("_ssp_compare.png")
-
-
-def test_identify_with_no_flags_as_the_readme_shows_it(tmp_path):
-    """``marths identify`` with no flags (300 s of excitation by default, about 15 s here) used to end in a
-    TypeError: its banner formatted the missing --duration. The banner names the default."""
-    p = run_cli("identify", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
-    assert "Traceback" not in p.stderr
-    assert "300 s of random excitation (the default)" in p.stderr.splitlines()[0]
-    assert "file: marths_output/sysid.h5   (next: marths design marths_output/sysid.h5)" in p.stdout
-    assert (tmp_path / "marths_output" / "sysid.h5").is_file()
-    assert (tmp_path / "marths_output" / "sysid_frf_mag.png").is_file()

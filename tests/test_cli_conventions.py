@@ -37,6 +37,10 @@ def sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+#: stdout and stderr of the first run of each README command (the tests below read them instead of running again)
+OUTPUTS: dict = {}
+
+
 @pytest.fixture(scope="module")
 def readme_folder(tmp_path_factory):
     """Every command of the README's list, exactly as written, in order, in one fresh folder (about 75 s)."""
@@ -50,6 +54,7 @@ def readme_folder(tmp_path_factory):
         assert p.returncode == 0, f"{line}: exit {p.returncode}\n{p.stderr[-2000:]}"
         assert "Traceback" not in p.stderr, line
         done.append(line)
+        OUTPUTS.setdefault(line, (p.stdout, p.stderr))
         if first is None and argv[1:] == ["run"]:
             first = sha(cwd / "marths_output" / "elcentro_1940_ns_10pct_ff_fb.h5")
     return cwd, first
@@ -62,6 +67,16 @@ def test_every_readme_command_runs_as_written(readme_folder):
                  "simulate_elcentro_1940_ns_sdof_rk4.h5", "elcentro_1940_ns_10pct_ssp_compare.png",
                  "elcentro_1940_ns_10pct_ff_fb_physical_steel-column_capacity.png"):
         assert (out / name).exists(), name
+
+
+def test_identify_with_no_flags_as_the_readme_shows_it(readme_folder):
+    """``marths identify`` with no flags (300 s of excitation by default) used to end in a TypeError: its banner
+    formatted the missing --duration. The banner names the default (the README's own run of it)."""
+    cwd, _ = readme_folder
+    out, err = OUTPUTS["marths identify"]
+    assert "300 s of random excitation (the default)" in err.splitlines()[0]
+    assert "file: marths_output/sysid.h5   (next: marths design marths_output/sysid.h5)" in out
+    assert (cwd / "marths_output" / "sysid_frf_mag.png").is_file()
 
 
 def test_three_runs_leave_three_records_and_a_repeat_overwrites_nothing(readme_folder):
@@ -166,13 +181,17 @@ def test_json_of_kinematics_capacity_plant_check(short):
 
 
 # ------------------------------------------------------------------------------------------------------ the rules
-def test_output_ending_in_the_suffix_is_that_file(tmp_path):
-    d = check("calibrate", ["-q", "--output", "my_cal.json"], tmp_path)
-    assert d["output"] == "my_cal.json" and (tmp_path / "my_cal.json").exists()
-    d = check("calibrate", ["-q", "--output", "my_cal.json"], tmp_path)  # exists: a numbered name, not a loss
-    assert d["output"] == "my_cal_2.json"
-    d = check("calibrate", ["-q", "--output", "my_cal.json", "--overwrite"], tmp_path)
-    assert d["output"] == "my_cal.json"
+def test_output_ending_in_the_suffix_is_that_file(readme_folder, tmp_path):
+    # design (3 s) on the README's identification rather than calibrate (10 s): the same file-naming code
+    import shutil
+
+    shutil.copy(readme_folder[0] / "marths_output" / "sysid.h5", tmp_path / "sysid.h5")
+    d = check("design", ["sysid.h5", "-q", "--no-figures", "--output", "my_ctl.h5"], tmp_path)
+    assert d["output"] == "my_ctl.h5" and (tmp_path / "my_ctl.h5").exists()
+    d = check("design", ["sysid.h5", "-q", "--no-figures", "--output", "my_ctl.h5"], tmp_path)  # a numbered name
+    assert d["output"] == "my_ctl_2.h5"
+    d = check("design", ["sysid.h5", "-q", "--no-figures", "--output", "my_ctl.h5", "--overwrite"], tmp_path)
+    assert d["output"] == "my_ctl.h5"
 
 
 @pytest.mark.parametrize("args", [["run", "--bogus"], ["run", "--scale", "abc"], ["frobnicate"],
