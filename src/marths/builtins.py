@@ -71,9 +71,72 @@ def build_plant(cfg: dict, platform, errors=None):
     return plant if gains is None else SensorGainPlant(plant, gains)
 
 
+def physical_keys() -> dict:
+    """The option table ``[plant.physical]``: the physical plant's own parameters (plant/hydraulics.py,
+    plant/physical.py), each defaulting to the plant's value, so that a test or a campaign can vary the valve, the
+    oil, the friction, the supply and the platform like any configuration key. ``valve_<name>`` and ``supply_<name>``
+    are the valve's and the supply's parameters, ``actuator_<name>`` the same change on every actuator,
+    ``platform_<name>`` the platform's; the per-actuator fitted inner-loop gains and delays are scaled by
+    ``kp_scale`` and ``drive_delay_scale``."""
+    import dataclasses
+
+    from .config import INF, Key
+    from .plant.hydraulics import ActuatorParams, SupplyParams, ValveParams
+    from .plant.physical import PlatformParams
+
+    keys = {}
+    skip = {"name", "stroke_mm", "kp_per_mm", "drive_delay_s", "dynamic", "set_pressure_psi", "return_pressure_psi"}
+    for prefix, cls, what in (("valve", ValveParams, "servo valve"), ("actuator", ActuatorParams, "every actuator"),
+                              ("supply", SupplyParams, "hydraulic supply"),
+                              ("platform", PlatformParams, "loading platform")):
+        for f in dataclasses.fields(cls):
+            if f.name in skip or f.type not in ("float", float):
+                continue
+            lo = None if f.name in ("polytropic",) else 0.0
+            keys[f"{prefix}_{f.name}"] = Key("float", float(f.default), f"physical plant, {what}: {f.name} (the "
+                                             f"default is the plant's, plant/hydraulics.py, plant/physical.py)",
+                                             0.0 if lo is not None else None, INF)
+    keys["kp_scale"] = Key("float", 1.0, "physical plant: factor on every actuator's fitted inner-loop gain "
+                           "kp_per_mm", 0.0, INF, lo_open=True)
+    keys["drive_delay_scale"] = Key("float", 1.0, "physical plant: factor on every actuator's fitted drive delay",
+                                    0.0, INF)
+    return keys
+
+
+def physical_params(params, options: dict):
+    """``params`` (:class:`~marths.plant.physical.PhysicalParams`) with the ``[plant.physical]`` options applied
+    (only those that differ from the default, so an empty table is the plant as fitted)."""
+    from dataclasses import replace
+
+    if not options:
+        return params
+    defaults = physical_keys()
+    changed = {k: v for k, v in options.items() if k in defaults and v != defaults[k].default}
+    if not changed:
+        return params
+    groups: dict = {"valve": {}, "actuator": {}, "supply": {}, "platform": {}}
+    for k, v in changed.items():
+        if k in ("kp_scale", "drive_delay_scale"):
+            continue
+        prefix, name = k.split("_", 1)
+        groups[prefix][name] = float(v)
+    hyd = params.hydraulics
+    acts = []
+    for a in hyd.actuators:
+        kw = dict(groups["actuator"])
+        kw["kp_per_mm"] = a.kp_per_mm * float(options.get("kp_scale", 1.0))
+        kw["drive_delay_s"] = a.drive_delay_s * float(options.get("drive_delay_scale", 1.0))
+        acts.append(replace(a, **kw))
+    hyd = replace(hyd, actuators=tuple(acts), valve=replace(hyd.valve, **groups["valve"]),
+                  supply=replace(hyd.supply, **groups["supply"]))
+    return replace(params, hydraulics=hyd, platform=replace(params.platform, **groups["platform"]))
+
+
 def _physical_plant(cfg: dict, platform, K, noise):
     """The physics-based virtual LBCB (plant/physical.py) of the configuration."""
     from dataclasses import replace
+
+    from .config import options
 
     from .plant.column import ColumnParams
     from .plant.daq import DAQParams
@@ -86,6 +149,7 @@ def _physical_plant(cfg: dict, platform, K, noise):
                 column=ColumnParams(sp["diameter_mm"], sp["length_mm"], sp["E_kN_mm2"], sp["nu"], sp["k_ux_ux"],
                                     sp["k_ux_ry"], sp["k_ry_ry"], yield_stress_MPa=sp["yield_stress_MPa"]),
                 daq=DAQParams(dac_delay_s=pl["dac_delay_s"], adc_delay_s=pl["adc_delay_s"]))
+    p = physical_params(p, options(cfg, "plant", "physical"))
     if pl["supply"] == "ideal":
         p = with_supply(p, dynamic=False)
     return build_physical_plant(platform, sp["model"], cfg["loop"]["dt"], noise, cfg["loop"]["seed"], p, stiffness=K)
@@ -183,7 +247,7 @@ def _register_all():
     for kind, (factory, keys, doc) in SETUP_KINDS.items():
         register("setup", kind, factory, keys=keys, doc=doc)
     register("plant", "identified", identified_plant, doc=identified_plant.__doc__.split("\n")[0])
-    register("plant", "physical", physical_plant, doc=physical_plant.__doc__.split("\n")[0])
+    register("plant", "physical", physical_plant, keys=physical_keys(), doc=physical_plant.__doc__.split("\n")[0])
     register("plant", "lti", lti_plant, keys=LTI_PLANT_KEYS,
              doc="any SISO/MIMO LTI model of command -> displacement with a specimen and control-structure interaction")
     from .net.udp import NETWORK_KEYS

@@ -274,21 +274,80 @@ def cmd_run(args) -> int:
     from .config import load_config
     from .procedures.hybrid_test import run
 
-    cfg = load_config(args.config, _overrides(args))
+    o = _overrides(args)
+    if getattr(args, "live", False):          # a console watches in real time: the loop is paced
+        o.setdefault("loop", {})["pace"] = True
+    cfg = load_config(args.config, o)
     if getattr(args, "target", None) is not None:
         from .net.udp import with_target
 
         cfg = with_target(cfg, args.target)
     _notes(args)
-    _announce_compile(args)
-    _say(args, _banner(cfg))
-    result = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
+    live, executive = _live_console(args, cfg)
+    try:
+        _announce_compile(args)
+        _say(args, _banner(cfg))
+        result = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet), executive=executive,
+                     live=live)
+    finally:
+        if live is not None:
+            live.close()
+    if live is not None:     # what publishing for the console cost the loop
+        result.summary["console"] = live.publish_stats()
     if args.json:
         _emit("run", dict(result.summary), files=[result.output, *result.figures], config=cfg,
               timing=_run_timing(result))
     else:
         _print_table(result)
     return 2 if result.aborted else 0
+
+
+def _live_console(args, cfg):
+    """``run --live``: the operator's console of the run (docs/console.md) and the executive it acts through,
+    waiting for the operator's arm and start unless ``--autostart``; (None, None) without --live."""
+    from .errors import ConfigError
+
+    if not getattr(args, "live", False):
+        for flag, default in (("live_port", None), ("live_host", None), ("autostart", False)):
+            if getattr(args, flag, default) not in (None, False):
+                raise ConfigError(f"--{flag.replace('_', '-')} needs --live")
+        return None, None
+    from .console import LiveConsole
+    from .loop.executive import Executive
+
+    gated = not args.autostart
+
+    def announce(urls):   # always said (on stderr): the operator needs the URL and its token
+        sys.stderr.write(f"marths console: {urls['control']}  (control: arm, start, hold, resume, abort)\n"
+                         f"marths console: {urls['watch']}  (read-only)\n")
+        if gated:
+            sys.stderr.write("marths console: waiting for the operator's arm and start on the page\n")
+        sys.stderr.flush()
+
+    port = 8050 if args.live_port is None else args.live_port
+    console = LiveConsole(args.live_host or "127.0.0.1", port, cfg["output"]["dir"], announce=announce,
+                          title=_banner(cfg))
+    executive = Executive()
+    executive.gated = gated
+    return console, executive
+
+
+def cmd_console(args) -> int:
+    """The operator's console without a run: the browser of a folder's run records (docs/console.md)."""
+    from .console import browse
+    from .errors import ConfigError
+
+    runs = Path(args.runs)
+    if not runs.is_dir():
+        raise ConfigError(f"--runs {args.runs}: no such folder (the folder of the run records; 'marths run' writes "
+                          "into marths_output)")
+
+    def announce(urls):   # always said (on stderr): the URL carries the token
+        sys.stderr.write(f"marths console: {urls['watch']}  (the run browser of {runs}; Ctrl-C stops it)\n")
+        sys.stderr.flush()
+
+    browse(runs, args.host, args.port, announce=announce)
+    return 0
 
 
 def cmd_site(args) -> int:
@@ -842,6 +901,57 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    """One self-contained HTML report per run record (and its PDF where a converter is installed): docs/report.md."""
+    from .report.runreport import write_reports
+
+    res = write_reports(args.runs, output=args.output, name=args.name, overwrite=args.overwrite, pdf=args.pdf,
+                        figures=not args.no_figures, say=lambda s: _say(args, s))
+    reps = res["reports"]
+    if args.json:
+        _emit("report", {"reports": reps, "pdf": res["pdf"]}, output=reps[0]["html"], files=res["files"],
+              config={"runs": [r["run"] for r in reps], "pdf": args.pdf, "figures": not args.no_figures},
+              timing={"wall_s": res["seconds"], "report_s": [r["seconds"] for r in reps]})
+        return 0
+    for r in reps:
+        print(f"  report of {r['run']} ({r['status']}): {r['html']}" + (f"  PDF: {r['pdf']}" if r["pdf"] else ""))
+    return 0
+
+
+def cmd_campaign(args) -> int:
+    """Many runs of one test over grids and Monte-Carlo draws, on dask.distributed (docs/campaigns.md)."""
+    from .errors import ConfigError
+    from .procedures.campaign import run_campaign
+
+    if args.workers is not None and args.workers < 0:
+        raise ConfigError(f"--workers {args.workers} is out of range: 0 (in this process) or more")
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("--workers sizes the local cluster; with --scheduler the scheduler's workers run the runs")
+    _announce_compile(args)
+    res = run_campaign(args.campaign, workers=args.workers, scheduler=args.scheduler, output=args.output,
+                       name=args.name, overwrite=args.overwrite, figures=not args.no_figures, quiet=args.quiet)
+    files = [res["table"], *res["figures"]]
+    own = {k: res[k] for k in ("runs", "completed", "failed", "skipped", "table", "figures", "summary",
+                               "stable_fraction", "dashboard")}
+    if args.json:
+        _emit("campaign", own, output=res["table"], files=files,
+              config={"campaign": args.campaign, "name": res["name"], "base": res["kind"], "folder": res["folder"],
+                      "workers": res["workers"], "scheduler": args.scheduler},
+              timing={"wall_s": res["wall_s"], "runs_per_s": res["runs_per_s"]})
+        return 0
+    print(f"campaign {res['name']}: {res['runs']} runs, {res['completed']} completed, {res['failed']} failed, "
+          f"{res['skipped']} finished before")
+    for comp, f in res["stable_fraction"].items():
+        print(f"  {comp:<14} stable {100 * f:5.1f} %")
+    for idx, per in res["summary"].items():
+        cells = "  ".join(f"{c} {_fmt(v['mean'], '.3g')}/{_fmt(v['p95'], '.3g')}/{_fmt(v['max'], '.3g')}"
+                          for c, v in per.items())
+        print(f"  {idx:<24} mean/p95/max: {cells}")
+    for f in files:
+        print(f"  file: {f}")
+    return 0
+
+
 def cmd_config(args) -> int:
     from .config import describe
 
@@ -1019,6 +1129,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "deadline, re-based after a miss)")
     r.add_argument("--realtime", action="store_true", help="--pace with the real-time settings the system permits "
                    "(SCHED_FIFO, locked memory, a CPU of its own; docs/realtime.md)")
+    r.add_argument("--live", action="store_true", help="serve the operator's console of the run (docs/console.md): "
+                   "prints its URL with its token on stderr, paces the loop and waits for the operator's arm and "
+                   "start on the page")
+    r.add_argument("--live-port", type=int, metavar="P", help="with --live: the console's TCP port (default 8050; "
+                   "0: any free port, printed)")
+    r.add_argument("--live-host", metavar="H", help="with --live: the address the console listens on (default "
+                   "127.0.0.1, loopback only)")
+    r.add_argument("--autostart", action="store_true", help="with --live: start at once instead of waiting for the "
+                   "operator")
     _writes(r, "the record and the figures")
     r.set_defaults(func=cmd_run)
 
@@ -1092,6 +1211,18 @@ def build_parser() -> argparse.ArgumentParser:
             "'marths run --json' with 'site' (client, sizes, dofs, map, stiffness, actions, trials, commits, "
             "refused, ended)")
     st.set_defaults(func=cmd_site)
+
+    co = sub.add_parser("console", help="the operator's console: browse the run records of a folder in a local "
+                        "web page", description="Serve the operator's console without a run: a local web page "
+                        "that lists the run records of a folder, shows one record's figures, metrics, "
+                        "configuration and status (what 'marths inspect' prints) and overlays several runs. Prints "
+                        "its URL, with its token, on stderr; a request without the token is refused. 'marths run "
+                        "--live' serves the same page with the live view of a run (docs/console.md).")
+    co.add_argument("--runs", default="marths_output", metavar="DIR", help="folder of the run records (default "
+                    "marths_output)")
+    co.add_argument("--port", type=int, default=8050, help="TCP port (default 8050; 0: any free port, printed)")
+    co.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, loopback only)")
+    co.set_defaults(func=cmd_console)
 
     sm = sub.add_parser("simulate", help="run the numerical model alone under a record (reference response)",
                         description="Integrate the reference structure under a ground motion with any integrator "
@@ -1197,6 +1328,20 @@ def build_parser() -> argparse.ArgumentParser:
     _writes(pl, "the figures", default_dir="the record's folder", figures=False)
     pl.set_defaults(func=cmd_plot)
 
+    rp = sub.add_parser("report", help="one self-contained HTML report per run record (and PDF where Chromium is "
+                        "installed)", description="Write the report of each test: one self-contained HTML file "
+                        "(figures embedded, no external resource; readable on screen and printed) with the status and "
+                        "the abort reason, configuration, plant, compensator, the tracking table with the thesis's "
+                        "indices, every figure, timing and deadline statistics, interlock events and the state "
+                        "trail; and its PDF where a headless Chromium is on PATH (docs/report.md).")
+    rp.add_argument("runs", nargs="+", metavar="RUN.h5", help="run records (one report each)")
+    rp.add_argument("--pdf", action=argparse.BooleanOptionalAction, default=None, help="--pdf: also print each "
+                    "report to PDF (exit 1 when no chromium, chromium-browser or google-chrome is on PATH); "
+                    "--no-pdf: HTML only; default: a PDF where one is found")
+    rp.add_argument("--no-figures", action="store_true", help="embed no figures (a quick report of the numbers)")
+    _writes(rp, "the reports (<record stem>_report.html)", default_dir="the record's folder", figures=False)
+    rp.set_defaults(func=cmd_report)
+
     bm = sub.add_parser("benchmark", help="the community's RTHS benchmarks built in: vrths (Silva et al. 2020), "
                         "marths (Condori Uribe et al. 2023)",
                         description="Run a public RTHS benchmark with its own plant, DAQ, structure and criteria: "
@@ -1220,6 +1365,20 @@ def build_parser() -> argparse.ArgumentParser:
     _writes(bm, "the record and the figures")
     bm.set_defaults(func=cmd_benchmark)
 
+    cg = sub.add_parser("campaign", help="many runs of one test over grids and Monte-Carlo draws, on Dask "
+                        "(docs/campaigns.md)",
+                        description="Run a campaign file: a base test (a run configuration or a benchmark) and the "
+                        "axes to vary (grid lists, Monte-Carlo distributions) on dask.distributed; one record per "
+                        "run, one results table (Parquet), summary figures. A rerun skips the finished runs and "
+                        "retries the failed ones.")
+    cg.add_argument("campaign", help="campaign file (TOML; docs/campaigns.md)")
+    cg.add_argument("--workers", type=int, help="workers of the local Dask cluster (default: this machine's CPUs; "
+                    "0: every run in this process, without Dask)")
+    cg.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:PORT) whose "
+                    "workers run the runs, instead of a local cluster")
+    _writes(cg, "the campaign's folder (DIR/NAME: records, results table, figures)")
+    cg.set_defaults(func=cmd_campaign)
+
     c = sub.add_parser("config", help="every configuration key with its default and allowed range",
                        description="Print every configuration key with its default, unit and allowed range, and "
                        "every registered setup, plant, substructure, compensator and integrator with its options.")
@@ -1228,10 +1387,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _COMMANDS = ("run", "compare", "simulate", "identify", "design", "calibrate", "kinematics", "capacity",
-             "plant-check", "inspect", "plot", "config", "target", "site")
+             "plant-check", "inspect", "plot", "config", "target", "site", "report", "campaign", "console")
 
 
 def main(argv=None) -> int:
+    from .config import NOTES
+
+    NOTES.clear()        # a command says its own notes, not those of whatever ran before it in this process
     parser = build_parser()
     _ARGV[:] = list(sys.argv[1:] if argv is None else argv)
     try:

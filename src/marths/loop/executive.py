@@ -231,6 +231,9 @@ class Executive:
     _request: int = CONTINUE
     _request_reason: str = ""
     _resume: bool = False
+    gated: bool = False        # the loop waits in idle for the operator's arm and in armed for the start (a console)
+    _arm: bool = False
+    _start: bool = False
 
     # -- operator calls (thread- and signal-safe: they only set flags)
     def hold(self, reason: str = "operator hold") -> None:
@@ -242,6 +245,40 @@ class Executive:
 
     def abort(self, reason: str = "operator abort") -> None:
         self._request, self._request_reason = ABORT, reason
+
+    def arm(self) -> None:
+        """Arm a gated run waiting in idle (:attr:`gated`): the loop resets the blocks and takes the first reading."""
+        self._arm = True
+
+    def start(self) -> None:
+        """Start a gated run waiting armed: the test ramps in or runs."""
+        self._start = True
+
+    def wait_for(self, what: str, tick=None, poll_s: float = 0.01) -> bool:
+        """A gated run waits here for the operator's ``what`` ("arm" or "start"): True when it came, False on an
+        abort (the operator's, Ctrl-C or SIGTERM: :attr:`reason` says which). ``tick()`` is called at every poll (the
+        console publishes the state). Not gated: True at once."""
+        if not self.gated:
+            return True
+        flag = "_arm" if what == "arm" else "_start"
+        try:
+            with SignalHandlers(self):
+                while True:
+                    if tick is not None:
+                        tick()
+                    if self._request == ABORT:
+                        why = self._request_reason or f"operator abort before the {what}"
+                        self.tripped, self.reason = "operator", why
+                        self._request, self._request_reason = CONTINUE, ""
+                        return False
+                    if getattr(self, flag):
+                        setattr(self, flag, False)
+                        self._request, self._request_reason = CONTINUE, ""   # a hold asked before the start
+                        return True
+                    time.sleep(poll_s)
+        except KeyboardInterrupt:
+            self.tripped, self.reason = "operator", f"interrupted by the user (Ctrl-C) before the {what}"
+            return False
 
     # -- used by the loop
     def go(self, to: int, k: int, dt: float, reason: str = "") -> None:

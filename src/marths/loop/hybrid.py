@@ -172,11 +172,14 @@ class HybridLoop:
     stream : a :class:`marths.store.stream.RunStream` the samples are streamed to (in the slack of paced steps)
     faults : an object with ``deadline_delay_s(k)`` (fault injection: a deadline storm delays step k)
     realtime : dict(cpu=, priority=, lock_memory=, strict=) applied to the process for the run
+    live : a live view of the run (:class:`marths.console.LiveConsole`, or any object with ``open(loop, n_max)``,
+        an ``every`` attribute and ``publish(rec, k, executive, misses)``): published every ``every`` samples in the
+        slack where the record is streamed, and while a gated executive waits for the operator's arm and start
     """
 
     def __init__(self, substructure, compensator, setup, plant, ground_accel, dt, stroke_limits=None,
                  pace=False, progress=None, progress_every=1000, *, policy=None, executive=None, stream=None,
-                 faults=None, realtime=None):
+                 faults=None, realtime=None, live=None):
         check_assembly(substructure, compensator, setup, plant)
         self.sub, self.comp, self.setup, self.plant = substructure, compensator, setup, plant
         self.ag = ground_matrix(ground_accel, len(substructure.ground))
@@ -201,6 +204,7 @@ class HybridLoop:
         self.stream = stream
         self.faults = faults
         self.realtime = realtime
+        self.live = live
 
     @property
     def tr(self):  # the name of the setup before setups were general
@@ -261,8 +265,13 @@ class HybridLoop:
         if callable(set_ground):  # a multi-rate substructure reads the ground motion at its own step ends
             set_ground(self.ag)
         saved_limits = None if self.stroke_limits is None else np.array(setup.stroke_limits, dtype=float)
+        live = self.live
+        if live is not None:
+            live.open(self, N)
         try:
             self._warm_up()
+            if not self._await_operator("arm", rec):     # a gated executive: idle until the operator arms
+                return self._stopped_by_operator(rec, step_ns)
             sub.reset()
             comp.reset()
             plant.reset()
@@ -325,8 +334,16 @@ class HybridLoop:
         ex.trail = []
         ex.state = exe.IDLE
         ex.tripped, ex.reason = "", ""
-        ex.go(exe.ARMED, 0, dt, "blocks reset, first reading taken")
-        ex.go(exe.RAMP_IN if ramp_in else exe.RUNNING, 0, dt, "start")
+        ex.go(exe.ARMED, 0, dt, ("operator arm: " if ex.gated else "") + "blocks reset, first reading taken")
+        if not self._await_operator("start", rec):
+            if saved_limits is not None:
+                setup.stroke_limits[:] = saved_limits
+            close = getattr(sub, "close", None)
+            if callable(close):
+                close()
+            return self._stopped_by_operator(rec, step_ns)
+        ex.go(exe.RAMP_IN if ramp_in else exe.RUNNING, 0, dt, "operator start" if ex.gated else "start")
+        live_every = live.every if live is not None else 0
         j = 0                  # steps of the test (the substructure's)
         k = 0                  # samples recorded
         ramp_k = 0             # samples into a ramp-in / hold / settle
@@ -476,6 +493,8 @@ class HybridLoop:
                             stream.write(rec, k)
                             if stream.due():
                                 stream.flush()
+                    if live is not None and k % live_every == 0:
+                        live.publish(rec, k, ex, misses)
                     late, miss = wall.wait(clock())
                     if k < N:
                         lateness_ns[k] = late
@@ -514,6 +533,8 @@ class HybridLoop:
             self.progress(min(j, n), n)
         if stream is not None:
             stream.write(rec, k)
+        if live is not None:
+            live.publish(rec, k, ex, misses)
         data = {name: arr[:k] for name, arr in rec.items()}
         aborted = ex.state == exe.ABORTED
         reason = ex.reason if aborted else ""
@@ -522,6 +543,22 @@ class HybridLoop:
             realtime["notes"] = rt_notes
         return LoopResult(data, j, step_ns[:k], aborted, reason, misses, wall_s, dict(self.layout), samples=k,
                           state=ex.state_name(), interlock=ex.tripped, trail=ex.trail_dicts(), realtime=realtime)
+
+    def _await_operator(self, what: str, rec) -> bool:
+        """A gated executive waits for the operator's ``what`` (arm, start), the live view published meanwhile."""
+        ex, live = self.executive, self.live
+        tick = None if live is None else (lambda: live.publish(rec, 0, ex, 0))
+        return ex.wait_for(what, tick)
+
+    def _stopped_by_operator(self, rec, step_ns) -> LoopResult:
+        """The run the operator aborted before its start: no samples, aborted, the operator's reason."""
+        ex = self.executive
+        ex.go(exe.ABORTED, 0, self.dt, f"operator: {ex.reason}")
+        if self.live is not None:
+            self.live.publish(rec, 0, ex, 0)
+        res = self._nothing(rec, step_ns, ex.reason)
+        res.interlock, res.trail = "operator", ex.trail_dicts()
+        return res
 
     def _nothing(self, rec, step_ns, reason: str) -> LoopResult:
         return LoopResult({name: arr[:0] for name, arr in rec.items()}, 0, step_ns[:0], True, reason, 0, 0.0,

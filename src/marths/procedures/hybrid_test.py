@@ -263,7 +263,7 @@ def realtime_request(cfg: dict) -> dict | None:
 
 
 def run(config=None, overrides: dict | None = None, progress=None, write: bool = True, *, blocks: Blocks | None = None,
-        setup=None, plant=None, substructure=None, compensator=None, executive=None) -> RunResult:
+        setup=None, plant=None, substructure=None, compensator=None, executive=None, live=None) -> RunResult:
     """Run one hybrid test (default: the Chapter 7 test, El Centro at 10 %, ff+fb, virtual LBCB).
 
     Parameters
@@ -276,6 +276,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     blocks : an assembled test (:func:`build`, possibly with blocks replaced); ``config``/``overrides`` are then unused
     setup, plant, substructure, compensator : user objects for any block (the others come from the configuration)
     executive : a :class:`marths.loop.executive.Executive` to hold, resume or abort the run from another thread
+    live : a live view the loop publishes into (:class:`marths.console.LiveConsole`: ``marths run --live``)
 
     Returns a :class:`RunResult`; ``result.summary`` is the JSON object of ``marths run --json``.
     """
@@ -290,7 +291,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     loop = HybridLoop(blocks.substructure, blocks.compensator, blocks.setup, blocks.plant, blocks.ground_accel,
                       dt, pace=cfg["loop"]["pace"], progress=progress, policy=policy, executive=executive,
                       faults=blocks.plant if hasattr(blocks.plant, "deadline_delay_s") else None,
-                      realtime=realtime_request(cfg))
+                      realtime=realtime_request(cfg), live=live)
     dofs = blocks.setup.dofs
     setup_info = {"kind": getattr(blocks.setup, "kind", type(blocks.setup).__name__), "dofs": list(dofs.names)}
     block_info = {role: describe(b) for role, b in (("setup", blocks.setup), ("plant", blocks.plant),
@@ -388,6 +389,9 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     if res.aborted:
         summary["aborted"] = res.abort_reason
     design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
+    finished = getattr(live, "finished", None)
+    if callable(finished):    # the live view says how the run ended and where its record is
+        finished(output, "aborted" if res.aborted else "completed", res.abort_reason, summary)
     return RunResult(summary, metrics, data, output, figures, res.aborted, res.abort_reason, cfg, design_info,
                      res.channels, blocks)
 

@@ -1,0 +1,348 @@
+"""The operator's console (docs/console.md) in a real headless Chromium (Debian's ``chromium`` driven by playwright):
+the token, the read-only token, the live view of ``marths run --live`` against its record, the hold and abort
+buttons acting through the executive, the run browser of ``marths console``, and the live buffer's consistency.
+
+One browser for the module; one live run (a subprocess, paced) that the buttons drive, a second short run for the
+overlay. Chromium or playwright missing is a failure, not a skip: CI installs both (.ci/run, the test extra)."""
+
+from __future__ import annotations
+
+import json
+import queue
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+MARTHS = [sys.executable, "-m", "marths.cli"]
+URL_RE = re.compile(r"marths console: (http://\S+)")
+LIVE_TOML = """
+[record]
+duration = 8.0
+
+[interlocks]
+deadline = "continue"    # the test presses the buttons: a busy CI host's missed deadlines must not hold the run
+
+[executive]
+hold_timeout_s = 20.0    # the hold ends with the resume button, not by itself
+"""
+
+
+# ------------------------------------------------------------------------------------------------------- helpers
+class Proc:
+    """A marths subprocess whose stderr is read line by line in a thread (so it never blocks)."""
+
+    def __init__(self, args, cwd):
+        self.p = subprocess.Popen([*MARTHS, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True)
+        self.lines: queue.Queue = queue.Queue()
+        self.err: list = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.p.stderr:
+            self.err.append(line)
+            self.lines.put(line)
+
+    def urls(self, n: int, timeout: float = 90.0) -> list:
+        found, t_end = [], time.monotonic() + timeout
+        while len(found) < n:
+            left = t_end - time.monotonic()
+            assert left > 0 and self.p.poll() is None, f"no console URL printed: {''.join(self.err)[-2000:]}"
+            try:
+                line = self.lines.get(timeout=min(left, 1.0))
+            except queue.Empty:
+                continue
+            m = URL_RE.search(line)
+            if m:
+                found.append(m.group(1))
+        return found
+
+    def stop(self):
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+
+
+def http(url: str, data: dict | None = None, token: str | None = None):
+    """(status, body) of a GET (or a POST of JSON ``data``), with ``token`` in the header when given."""
+    headers = {"Content-Type": "application/json"} if data is not None else {}
+    if token:
+        headers["X-Marths-Token"] = token
+    req = urllib.request.Request(url, data=None if data is None else json.dumps(data).encode(), headers=headers)
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.read()
+
+
+def base_and_token(url: str):
+    base, _, tok = url.partition("/?token=")
+    return base, tok
+
+
+def wait_js(page, expr: str, timeout_s: float = 30.0):
+    page.wait_for_function(f"() => {expr}", timeout=timeout_s * 1000)
+
+
+# ------------------------------------------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="module")
+def browser():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.fail("playwright is not installed: python -m pip install '.[test]' (the console's browser tests)")
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.fail("no chromium on PATH: apt-get install chromium (Debian's package; .ci/run installs it)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=chromium, headless=True)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    """The live run (waiting for the operator) and, beside it, a short completed run for the overlay."""
+    folder = tmp_path_factory.mktemp("console")
+    (folder / "live.toml").write_text(LIVE_TOML)
+    live = Proc(["run", "live.toml", "--live", "--live-port", "0", "--output", "runs", "--name", "live", "-q",
+                 "--no-figures"], folder)
+    second = Proc(["run", "--duration", "1.5", "-q", "--output", "runs", "--name", "second"], folder)
+    urls: list = []
+
+    def url(role: str) -> str:     # awaited when first needed: the browser starts meanwhile
+        if not urls:
+            urls.extend(live.urls(2))
+        return urls[0 if role == "control" else 1]
+
+    try:
+        yield {"folder": folder, "live": live, "second": second, "url": url}
+    finally:
+        live.stop()
+        second.stop()
+
+
+# --------------------------------------------------------------------------------------------------------- tests
+def test_the_page_needs_its_token_and_the_read_only_token_cannot_control(session, browser):
+    base, tok = base_and_token(session["url"]("control"))
+    _, wtok = base_and_token(session["url"]("watch"))
+    assert http(base + "/")[0] == 403
+    assert http(base + "/?token=" + tok[:-1] + ("A" if tok[-1] != "A" else "B"))[0] == 403     # one character off
+    assert http(base + "/api/live", token="nope")[0] == 403
+    assert http(base + "/static/uPlot.iife.min.js")[0] == 403
+    assert http(base + "/api/control", {"action": "arm"})[0] == 403
+    code, body = http(base + "/api/control", {"action": "arm"}, token=wtok)
+    assert code == 403 and b"read-only" in body
+    page = browser.new_page()
+    try:
+        assert page.goto(base + "/").status == 403                        # refused in the browser too
+        assert page.goto(session["url"]("watch")).status == 200
+        wait_js(page, "window.marthsConsole && window.marthsConsole.state === 'idle'")
+        assert page.inner_text("#role") == "read-only"
+        assert page.is_disabled("#btn-arm") and page.is_visible("#readonly")
+    finally:
+        page.close()
+    # nothing the watcher did reached the run: it still waits for the operator
+    assert json.loads(http(base + "/api/live", token=wtok)[1])["state"] == "idle"
+
+
+def test_live_run_plots_match_the_record_and_hold_and_abort_act_through_the_executive(session, browser):
+    from marths.store import read_run
+    from marths.store.inspect import inspect
+
+    assert session["second"].p.wait(timeout=90) == 0, "".join(session["second"].err)
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        assert page.goto(session["url"]("control")).status == 200
+        wait_js(page, "window.marthsConsole.state === 'idle'")
+        assert page.inner_text("#role") == "control"
+        page.click("#btn-arm")
+        wait_js(page, "window.marthsConsole.state === 'armed'")
+        page.click("#btn-start")
+        wait_js(page, "window.marthsConsole.state === 'running' && window.marthsConsole.last[0] > 0.8")
+        seen = []                            # (t, channel, column, value) as the page shows them
+
+        def readout():
+            cells = page.eval_on_selector_all(
+                "#readout td.val", "tds => tds.map(td => [td.dataset.t, td.dataset.ch, td.dataset.col, "
+                "td.dataset.value, td.textContent])")
+            seen.extend((float(t), ch, col, float(v)) for t, ch, col, v, _ in cells if ch != "error")
+            return cells
+
+        first = readout()
+        wait_js(page, f"window.marthsConsole.last[0] > {float(first[0][0]) + 0.2}")
+        second = readout()
+        assert second[0][0] != first[0][0] and [c[4] for c in second] != [c[4] for c in first]   # it updates
+        plotted = page.evaluate("() => { const C = window.marthsConsole, s = C.store; "
+                                "const j = C.col('measured', C.meta.dofs.names[0]); "
+                                "return [s.t.slice(-300), s.raw[j].slice(-300)]; }")
+        page.click("#btn-hold")
+        wait_js(page, "window.marthsConsole.state === 'holding'")
+        held_t = page.evaluate("() => window.marthsConsole.last[0]")
+        page.click("#btn-resume")
+        wait_js(page, "window.marthsConsole.state === 'running'")
+        wait_js(page, f"window.marthsConsole.last[0] > {held_t + 0.4}")
+        readout()
+        page.click("#btn-abort")
+        wait_js(page, "window.marthsConsole.end !== null", 60)
+        end = page.evaluate("() => window.marthsConsole.end")
+        assert page.inner_text("#state") == "aborted"
+    finally:
+        page.close()
+    assert session["live"].p.wait(timeout=60) == 2          # an aborted run exits 2
+    assert not errors, errors
+    path = session["folder"] / "runs" / "live.h5"
+    assert end["status"] == "aborted" and Path(end["record"]).name == "live.h5"
+    assert inspect(path)["status"] == "aborted"
+    rec = read_run(path)
+    ex = rec["info"]["executive"]
+    assert ex["state"] == "aborted" and ex["interlock"] == "operator"
+    moves = [(t["from"], t["to"], t["reason"]) for t in ex["trail"]]
+    assert ("idle", "armed", "operator arm: blocks reset, first reading taken") in moves
+    assert ("running", "holding", "operator: operator hold (console)") in moves
+    assert ("holding", "ramp-in", "operator resume") in moves
+    assert ("running", "ramp-out", "operator: operator abort (console)") in moves
+    assert moves[-1][:2] == ("ramp-out", "aborted")
+    # the values the page showed are the record's samples at the same time index
+    data, chans = rec["data"], rec["channels"]
+    t_rec = data["time"]
+    for t, ch, col, v in seen:
+        k = int(round(t / 1e-3))
+        assert t_rec[k] == pytest.approx(t, abs=1e-12)
+        assert data[ch][k, chans[ch]["columns"].index(col)] == v, (t, ch, col)
+    ux = chans["measured"]["columns"].index(rec["info"]["active_dofs"][0])
+    ks = np.rint(np.asarray(plotted[0]) / 1e-3).astype(int)
+    assert len(ks) >= 50 and np.all(np.diff(ks) == ks[1] - ks[0])       # the decimated rows, none lost
+    np.testing.assert_array_equal(data["measured"][ks, ux], np.asarray(plotted[1], float))
+    # the abort ramped out like any trip: after it, the commands move at most at the ramp's rate (50 mm/s)
+    k_abort = next(t["step"] for t in ex["trail"] if t["to"] == "ramp-out")
+    rate = np.abs(np.diff(data["actuator_command"][k_abort - 1:], axis=0)) / 1e-3
+    assert rate.max() <= 50.0 * (1 + 1e-9)
+    assert np.all(data["executive_state"][k_abort:, 0] == 5)             # 5: ramp-out to the end
+
+
+def test_the_run_browser_lists_shows_and_overlays_the_records(session, browser, monkeypatch):
+    from marths.store import read_run
+    from marths.store.inspect import format_inspect, inspect
+
+    live = session["live"]
+    if live.p.poll() is None:                   # the previous test ends the live run; alone, end it here
+        base, tok = base_and_token(session["url"]("control"))
+        for action in ("arm", "start", "abort"):
+            http(base + "/api/control", {"action": action}, token=tok)
+            time.sleep(0.3)
+        live.p.wait(timeout=60)
+    runs = session["folder"] / "runs"
+    con = Proc(["console", "--runs", "runs", "--port", "0"], session["folder"])
+    try:
+        (url,) = con.urls(1)
+        base, tok = base_and_token(url)
+        assert http(base + "/api/runs")[0] == 403
+        page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        try:
+            assert page.goto(url).status == 200
+            wait_js(page, "window.marthsConsole.runs && window.marthsConsole.runs.length === 2")
+            listed = {r["name"]: r["status"] for r in page.evaluate("() => window.marthsConsole.runs")}
+            assert listed == {"live.h5": inspect(runs / "live.h5")["status"],
+                              "second.h5": inspect(runs / "second.h5")["status"]} == {"live.h5": "aborted",
+                                                                                        "second.h5": "completed"}
+            page.click("#runs tr[data-name='live.h5'] a.run-link")
+            wait_js(page, "document.getElementById('rd-name').textContent === 'live.h5'")
+            assert page.get_attribute("#rd-status", "data-status") == "aborted"
+            assert page.get_attribute("#rd-status", "data-interlock") == "operator"
+            monkeypatch.chdir(session["folder"])             # the console's folder is "runs", as given
+            assert page.inner_text("#rd-inspect") == format_inspect(inspect(Path("runs") / "live.h5"))
+            assert "holding" in page.inner_text("#rd-trail") and page.inner_text("#rd-figures") == "none"
+            page.click("#runs tr[data-name='second.h5'] a.run-link")       # a record with its figures
+            wait_js(page, "document.getElementById('rd-name').textContent === 'second.h5'")
+            assert page.get_attribute("#rd-status", "data-status") == "completed"
+            figs = inspect(runs / "second.h5")["figures"]
+            assert len(figs) == 3                                  # SSP, time history, hysteresis
+            wait_js(page, "document.querySelectorAll('#rd-figures img').length === 3 && [...document."
+                    "querySelectorAll('#rd-figures img')].every(i => i.complete && i.naturalWidth > 100)")
+            assert page.eval_on_selector_all("#rd-figures img", "ims => ims.map(i => i.alt)") == \
+                [Path(f).name for f in figs]
+            page.check("#runs tr[data-name='live.h5'] input")
+            page.check("#runs tr[data-name='second.h5'] input")
+            page.select_option("#ov-channel", "measured:ux")
+            page.click("#btn-overlay")
+            wait_js(page, "window.marthsConsole.overlay && window.marthsConsole.overlay.names.length === 2")
+            ov = page.evaluate("() => window.marthsConsole.overlay")
+        finally:
+            page.close()
+    finally:
+        con.stop()
+    # what the overlay drew is each record's measured ux at the times it drew
+    for name, ys in zip(ov["names"], ov["data"][1:]):
+        rec = read_run(runs / name)
+        t_rec, y_rec = rec["data"]["time"], rec["data"]["measured"][:, 0]
+        shown = [(t, y) for t, y in zip(ov["data"][0], ys) if y is not None]
+        assert len(shown) > 100
+        idx = np.rint(np.array([t for t, _ in shown]) / 1e-3).astype(int)
+        np.testing.assert_array_equal(t_rec[idx], [t for t, _ in shown])
+        np.testing.assert_array_equal(y_rec[idx], [y for _, y in shown])
+
+
+def test_the_ring_gives_consistent_windows_while_another_process_writes(tmp_path):
+    """A writer process fills a small ring (64 rows: it wraps every few ms) with rows whose every value is the
+    row's index; a reader here takes windows meanwhile: every row it keeps is whole and the rows are consecutive."""
+    from marths.console.buffer import H, LiveBuffer
+
+    buf = LiveBuffer.create(width=40, rows=64, folder=str(tmp_path))
+    n = 200_000
+    code = ("import sys; from marths.console.buffer import LiveBuffer\n"
+            "b = LiveBuffer.attach(sys.argv[1])\n"
+            f"for i in range({n}):\n"
+            "    b.next_row()[:] = i\n"
+            "    b.commit()\n")
+    w = subprocess.Popen([sys.executable, "-c", code, buf.path])
+    try:
+        reads, kept, since = 0, 0, 0
+        t_end = time.monotonic() + 60
+        while w.poll() is None and time.monotonic() < t_end:
+            first, rows = buf.read_rows(max(0, since - 10), 64)
+            if len(rows):
+                assert np.all(rows == rows[:, :1]), "a torn row"          # one index per row
+                np.testing.assert_array_equal(rows[:, 0], np.arange(first, first + len(rows)))
+                kept += len(rows)
+                since = first + len(rows)
+            reads += 1
+        assert w.wait(timeout=60) == 0
+    finally:
+        if w.poll() is None:
+            w.kill()
+    assert int(buf.hdr[H.ROWS]) == n and reads > 100 and kept > 1000      # measured: ~5000 reads, ~90 000 rows kept
+    first, rows = buf.read_rows(0, 10**9)
+    assert first == n - 63 and np.array_equal(rows[:, 0], np.arange(n - 63, n))   # 63: one slot is the next row
+    buf.close()
+    assert not Path(buf.path).exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["console", "--runs", "no_such_folder"], "--runs no_such_folder: no such folder"),
+    (["console", "--port", "70000", "--runs", "."], "--port 70000 is out of range"),
+    (["run", "--live-port", "8050"], "--live-port needs --live"),
+    (["run", "--autostart"], "--autostart needs --live"),
+])
+def test_bad_console_input_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys, args, message):
+    from marths.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
