@@ -103,8 +103,8 @@ def one(variant: str, base: list, cwd: str, browser, shot: str | None, duration:
     out = {}
     if variant == "browser":
         if shot:
-            page.wait_for_function(f"() => window.marthsConsole.last && window.marthsConsole.last[0] > "
-                                   f"{0.6 * duration}", timeout=(duration + 60) * 1000)
+            page.wait_for_function(f"() => window.marthsConsole.end !== null || (window.marthsConsole.last && "
+                                   f"window.marthsConsole.last[0] > {0.6 * duration})", timeout=(duration + 60) * 1000)
             page.screenshot(path=shot, full_page=True)
         page.wait_for_function("() => window.marthsConsole.end !== null", timeout=(duration + 120) * 1000)
         wall = time.monotonic() - t0
@@ -114,8 +114,8 @@ def one(variant: str, base: list, cwd: str, browser, shot: str | None, duration:
         out["page"]["updates_hz"] = out["page"]["polls"] / wall
         page.close()
     else:                                   # closed: watch the first second, then close; stall 4 clients
-        page.wait_for_function("() => window.marthsConsole.last && window.marthsConsole.last[0] > 1.0",
-                               timeout=(duration + 60) * 1000)
+        page.wait_for_function("() => window.marthsConsole.end !== null || (window.marthsConsole.last && "
+                               "window.marthsConsole.last[0] > 1.0)", timeout=(duration + 60) * 1000)
         page.close()
         socks = stall(url, 4)
         out["stalled_clients"] = len(socks)

@@ -115,7 +115,8 @@ def browser():
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    """The live run (waiting for the operator) and, beside it, a short completed run for the overlay."""
+    """The live run (waiting for the operator) and, beside it, a short completed run with its figures (the run
+    browser's second record, for the figures and the overlay)."""
     folder = tmp_path_factory.mktemp("console")
     (folder / "live.toml").write_text(LIVE_TOML)
     live = Proc(["run", "live.toml", "--live", "--live-port", "0", "--output", "runs", "--name", "live", "-q",
@@ -227,7 +228,8 @@ def test_live_run_plots_match_the_record_and_hold_and_abort_act_through_the_exec
         assert data[ch][k, chans[ch]["columns"].index(col)] == v, (t, ch, col)
     ux = chans["measured"]["columns"].index(rec["info"]["active_dofs"][0])
     ks = np.rint(np.asarray(plotted[0]) / 1e-3).astype(int)
-    assert len(ks) >= 50 and np.all(np.diff(ks) == ks[1] - ks[0])       # the decimated rows, none lost
+    # every 10th sample (100 rows a second of a 1 kHz loop), none lost; about 100 rows measured (1 s of the run)
+    assert len(ks) >= 50 and np.all(np.diff(ks) == 10)
     np.testing.assert_array_equal(data["measured"][ks, ux], np.asarray(plotted[1], float))
     # the abort ramped out like any trip: after it, the commands move at most at the ramp's rate (50 mm/s)
     k_abort = next(t["step"] for t in ex["trail"] if t["to"] == "ramp-out")
@@ -326,7 +328,8 @@ def test_the_ring_gives_consistent_windows_while_another_process_writes(tmp_path
     finally:
         if w.poll() is None:
             w.kill()
-    assert int(buf.hdr[H.ROWS]) == n and reads > 100 and kept > 1000      # measured: ~5000 reads, ~90 000 rows kept
+    # measured here: 83 000 reads keeping 350 000 rows (the windows overlap by 10); far fewer still test it
+    assert int(buf.hdr[H.ROWS]) == n and reads > 100 and kept > 1000
     first, rows = buf.read_rows(0, 10**9)
     assert first == n - 63 and np.array_equal(rows[:, 0], np.arange(n - 63, n))   # 63: one slot is the next row
     buf.close()

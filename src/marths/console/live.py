@@ -225,6 +225,10 @@ class LiveConsole:
         if line != "ready":
             self.close()
             raise ConfigError(f"the console's server did not start ({line or 'no answer'})")
+        try:                          # both processes have it mapped: no file is left behind, whatever ends them
+            os.unlink(self.buffer.path)
+        except OSError:
+            pass
         self.sock.close()             # the server process holds the socket now
         self.sock = None
         (self.announce or _print_urls)(self.urls)
