@@ -600,6 +600,21 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
     return cfg
 
 
+def read_toml(path: Path, what: str, where: str) -> dict:
+    """The tables of the TOML file ``path``; every failure is one ConfigError line naming the ``what`` file
+    (``where`` prefixes a syntax error)."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{what} file '{path}' not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what} file '{path}' is a folder") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} file '{path}' is not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}not valid TOML ({exc})") from None
+
+
 def load_config(source: str | Path | dict | None = None, overrides: dict | None = None) -> dict:
     """Defaults, then the TOML file or dict ``source``, then ``overrides`` (sections of keys, e.g. from the CLI)."""
     cfg = defaults()
@@ -607,16 +622,7 @@ def load_config(source: str | Path | dict | None = None, overrides: dict | None 
     if isinstance(source, (str, Path)):
         path = Path(source)
         where = f"config '{path}': "
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"config file '{path}' not found") from None
-        except IsADirectoryError:
-            raise ConfigError(f"config file '{path}' is a folder") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"config file '{path}' is not a UTF-8 text file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{where}not valid TOML ({exc})") from None
+        data = read_toml(path, "config", where)
         _BASE_DIR = path.parent
         try:
             merge(cfg, data, where)

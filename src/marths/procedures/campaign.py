@@ -26,7 +26,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,16 +72,9 @@ def load_campaign(source, name: str | None = None) -> Campaign:
     path = None
     if isinstance(source, (str, Path)):
         path = Path(source)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"campaign file '{path}' not found") from None
-        except IsADirectoryError:
-            raise ConfigError(f"campaign file '{path}' is a folder") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"campaign file '{path}' is not a UTF-8 text file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{_where(path)}not valid TOML ({exc})") from None
+        from ..config import read_toml
+
+        data = read_toml(path, "campaign", _where(path))
     elif isinstance(source, dict):
         data = copy.deepcopy(source)
     else:

@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ConfigError, MarthsError
+from ..store.inspect import _get
 
 __all__ = ["REPORT_SUFFIX", "build_report", "report_paths", "write_report", "write_reports", "check_run_file"]
 
@@ -157,14 +158,6 @@ def _kv(rows, cls: str = "kv") -> str:
 
 def _txt(v) -> str:
     return f"<td>{_e(_num(v))}</td>"
-
-
-def _get(d, *keys, default=None):
-    for k in keys:
-        if not isinstance(d, dict) or k not in d:
-            return default
-        d = d[k]
-    return d
 
 
 def _unit_sq(unit: str) -> str:
