@@ -178,6 +178,18 @@ def test_a_campaign_killed_midway_is_completed_by_a_rerun_without_redoing_finish
     # the same campaign again: nothing to run
     again = run_campaign(f, workers=0, output=out, quiet=True, figures=False)
     assert (again["skipped"], again["ran"]) == (6, 0)
+    # one sample more: the same folder, the six runs kept, two appended (sample 3's values depend on its index alone)
+    f4 = write(tmp_path, SMALL.replace("samples = 3", "samples = 4"), "camp4.toml")
+    more = run_campaign(f4, workers=0, output=out, name="camp", quiet=True, figures=False)
+    assert more["folder"] == again["folder"] and (more["skipped"], more["ran"], more["runs"]) == (6, 2, 8)
+    t8 = pd.read_parquet(more["table"])
+    pd.testing.assert_frame_equal(t8.iloc[:6].drop(columns="wall_s"), table.drop(columns="wall_s"))
+    assert t8["specimen.k_ux_ux"].nunique() == 4
+    # another axis value is another campaign: it would take the next folder, never this one
+    from marths.procedures.campaign import campaign_folder, identity
+
+    other = load_campaign(write(tmp_path, SMALL.replace('["ff", "none"]', '["ff", "ff+fb"]'), "camp_b.toml"), "camp")
+    assert identity(other) != identity(load_campaign(f)) and campaign_folder(other, out, identity(other)).name == "camp_2"
 
 
 def test_a_run_that_raises_is_a_failed_run_and_the_campaign_goes_on(tmp_path):
@@ -215,6 +227,36 @@ duration = 0.5
     for p in ("b1", "b2", "a3", "k_e"):   # within 5 sigma of the nominal, two different plants
         assert (abs(t[f"benchmark.{p}"] - NOMINAL[p]) < 5 * SIGMA[p]).all() and t[f"benchmark.{p}"].nunique() == 2
     assert set(res["summary"]["J2"]) == {"sample"}
+
+
+def test_multiaxial_campaign_runs_the_benchmark_on_the_plants_it_draws(tmp_path):
+    """benchmark = "marths": each sample's "benchmark.plant" is the seed of one perturbed_plants draw; every row is
+    what the benchmark's own run_one gives on that plant with the row's noise seed (6 s of El Centro, about 1 s a
+    run), and the two samples are two different plants."""
+    from marths.benchmark import multiaxial as bm
+
+    f = write(tmp_path, """
+[campaign]
+benchmark = "marths"
+seed = 5
+samples = 2
+[benchmark]
+duration = 6.0
+[random]
+"benchmark.plant" = { dist = "benchmark" }
+""")
+    res = run_campaign(f, workers=0, output=tmp_path / "out", quiet=True, figures=False)
+    t = pd.read_parquet(res["table"])
+    assert res["completed"] == 2 and t["stable"].all() and t["benchmark.plant"].nunique() == 2
+    for _, row in t.iterrows():
+        plant = bm.perturbed_plants(1, int(row["benchmark.plant"]))[0]
+        r = bm.run_one(duration=6.0, seed=int(row["seed"]), plant=plant, compensation=bm.default_compensation(),
+                       figures=False)
+        for j in ("J2", "J3", "J5", "J7"):
+            for ch, v in zip(bm.CHANNELS[j], r["criteria"][j]):
+                assert row[f"{j}_{ch}"] == pytest.approx(float(v), rel=1e-12), (j, ch)
+    assert t["J3_A1"].iloc[0] != pytest.approx(t["J3_A1"].iloc[1], rel=1e-3)    # measured 14.81 / 17.02 %
+    assert set(res["summary"]["J2_A1"]) == {"ff"}
 
 
 def test_cli_json_follows_its_schema_and_unknown_axes_are_one_line(tmp_path, monkeypatch):

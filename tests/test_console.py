@@ -336,6 +336,83 @@ def test_the_ring_gives_consistent_windows_while_another_process_writes(tmp_path
     assert not Path(buf.path).exists()
 
 
+def test_a_realtime_run_keeps_the_console_off_its_cpu_and_gives_the_process_back_as_it_was(tmp_path):
+    """With the real-time settings the loop takes the last CPU; every thread of the console's server process is
+    moved to the others (read from the kernel, /proc/PID/task, during the run), and once the run is over this
+    process has its CPUs and its scheduling back (a Python session that ran a real-time test goes on unchanged)."""
+    import os
+
+    import marths
+    from marths.console import LiveConsole
+
+    cpus_before = os.sched_getaffinity(0)
+    policy_before = os.sched_getscheduler(0)
+    seen = {}
+
+    class Spy(LiveConsole):
+        def keep_off(self, cpus):
+            got = super().keep_off(cpus)
+            seen["loop"] = set(cpus)
+            seen["server"] = {int(t): os.sched_getaffinity(int(t)) for t in os.listdir(f"/proc/{self.proc.pid}/task")}
+            seen["given"] = set(got)
+            return got
+
+    with Spy("127.0.0.1", 0, announce=lambda urls: None) as live:
+        res = marths.run(overrides={"loop": {"pace": True, "realtime": True}, "record": {"duration": 0.3},
+                                    "interlocks": {"deadline": "continue"}}, write=False, live=live)
+    assert res.summary["samples"] > 300
+    assert os.sched_getaffinity(0) == cpus_before and os.sched_getscheduler(0) == policy_before
+    if len(cpus_before) > 1:     # CI and this machine: 2 CPUs, the loop on the last, the server on the other
+        assert seen["loop"] == {max(cpus_before)} and seen["given"] == cpus_before - seen["loop"]
+        assert len(seen["server"]) >= 2                  # the main thread and the HTTP server's
+        assert all(a == seen["given"] for a in seen["server"].values()), seen["server"]
+    else:
+        assert seen["loop"] == cpus_before
+
+
+def test_abort_from_the_console_before_the_start_ends_the_run_without_a_sample(tmp_path):
+    """The operator arms, then aborts instead of starting (the console's HTTP API, as the page's buttons post): the
+    run ends aborted by the operator with no sample taken, the state trail idle -> armed -> aborted."""
+    import marths
+    from marths.console import LiveConsole
+    from marths.loop.executive import Executive
+
+    ex = Executive()
+    ex.gated = True
+    out = {}
+    with LiveConsole("127.0.0.1", 0, announce=lambda urls: None) as live:
+        th = threading.Thread(target=lambda: out.update(r=marths.run(
+            overrides={"record": {"duration": 1.0}, "output": {"dir": str(tmp_path), "figures": False}},
+            executive=ex, live=live)), daemon=True)
+        th.start()
+        t_end = time.monotonic() + 120                          # the design runs first (a few seconds)
+        while time.monotonic() < t_end and live.proc is None:   # the server starts when the loop opens the view
+            time.sleep(0.05)
+        base, tok = base_and_token(live.urls["control"])
+
+        def state():
+            code, body = http(base + "/api/live", token=tok)
+            return json.loads(body)["state"] if code == 200 else None
+
+        def wait(what):
+            while time.monotonic() < t_end and state() != what:
+                time.sleep(0.05)
+            assert state() == what
+
+        wait("idle")
+        assert http(base + "/api/control", {"action": "arm"}, token=tok)[0] == 200
+        wait("armed")
+        assert http(base + "/api/control", {"action": "start", "x": 1}, token="wrong")[0] == 403
+        assert http(base + "/api/control", {"action": "abort"}, token=tok)[0] == 200
+        th.join(60)
+    assert not th.is_alive()
+    r = out["r"]
+    assert r.aborted and r.summary["samples"] == 0
+    trail = [(t["from"], t["to"]) for t in r.summary["executive"]["trail"]]
+    assert trail[0] == ("idle", "armed") and trail[-1] == ("armed", "aborted")
+    assert r.summary["executive"]["interlock"] == "operator" and "operator" in r.abort_reason
+
+
 @pytest.mark.parametrize("args, message", [
     (["console", "--runs", "no_such_folder"], "--runs no_such_folder: no such folder"),
     (["console", "--port", "70000", "--runs", "."], "--port 70000 is out of range"),

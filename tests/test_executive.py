@@ -130,8 +130,13 @@ def test_the_operator_holds_and_resumes_from_another_thread(tmp_path):
 
 def test_sigterm_ramps_to_rest_and_records_the_reason(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", "--pace", "-q", "--no-figures", "--output",
-                          str(tmp_path), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
+                          str(tmp_path), "--name", "term", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    for _ in range(1200):      # the record appears as the loop starts (after the design, slower on a busy host)
+        if (tmp_path / "term.h5").exists() or p.poll() is not None:
+            break
+        time.sleep(0.05)
+    time.sleep(1.0)            # the loop is running, its signal handlers installed
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 2, err

@@ -316,6 +316,24 @@ class LiveConsole:
                 break
             time.sleep(0.02)
 
+    def keep_off(self, cpus) -> list:
+        """The loop runs on ``cpus``: move every thread of the server process to the other CPUs it may use (none
+        left: nothing changes). Returns the server's CPUs."""
+        if self.proc is None or not hasattr(os, "sched_setaffinity"):
+            return []
+        try:
+            rest = set(os.sched_getaffinity(self.proc.pid)) - set(cpus)
+            if not rest:
+                return sorted(os.sched_getaffinity(self.proc.pid))
+            for tid in os.listdir(f"/proc/{self.proc.pid}/task"):   # each thread has its own mask
+                try:
+                    os.sched_setaffinity(int(tid), rest)
+                except OSError:
+                    pass
+            return sorted(rest)
+        except OSError:
+            return []
+
     def publish_stats(self) -> dict:
         """The loop's publish cost: count, median, p99 and max (us)."""
         if not self._pub_ns:

@@ -397,9 +397,49 @@ class WallClock(FreeClock):
         return late, False
 
 
+def realtime_snapshot() -> dict:
+    """What :func:`apply_realtime` changes in this process (its CPUs, its scheduling policy and priority), to be
+    put back by :func:`restore_realtime` when the run is over (a Python session that ran a real-time test is left
+    as it was)."""
+    snap = {}
+    try:
+        snap["cpus"] = set(os.sched_getaffinity(0))
+    except (OSError, AttributeError):
+        pass
+    try:
+        snap["policy"] = os.sched_getscheduler(0)
+        snap["priority"] = os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError):
+        pass
+    return snap
+
+
+def restore_realtime(snap: dict, locked: bool = False) -> None:
+    """Undo :func:`apply_realtime`: the CPUs and scheduling of ``snap``, and the memory unlocked if it was locked."""
+    try:
+        if "policy" in snap and os.sched_getscheduler(0) != snap["policy"]:
+            os.sched_setscheduler(0, snap["policy"], os.sched_param(snap["priority"]))
+    except (OSError, AttributeError):
+        pass
+    try:
+        if "cpus" in snap and set(os.sched_getaffinity(0)) != snap["cpus"]:
+            os.sched_setaffinity(0, snap["cpus"])
+    except (OSError, AttributeError):
+        pass
+    if locked:
+        try:
+            import ctypes
+            import ctypes.util
+
+            ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).munlockall()
+        except (OSError, AttributeError):
+            pass
+
+
 def apply_realtime(cpu=None, priority=None, lock_memory=False, strict=True) -> list[str]:
     """CPU affinity, SCHED_FIFO and locked memory for the loop's process. With ``strict`` a request that the system
-    refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note. Returns notes."""
+    refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note. Returns notes.
+    :func:`realtime_snapshot` before and :func:`restore_realtime` after undo it."""
     notes = []
 
     def refuse(key, value, why):

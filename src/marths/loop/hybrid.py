@@ -22,6 +22,7 @@ every sample up to the step that stopped it, and the samples of the ramp that fo
 from __future__ import annotations
 
 import gc
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -174,7 +175,8 @@ class HybridLoop:
     realtime : dict(cpu=, priority=, lock_memory=, strict=) applied to the process for the run
     live : a live view of the run (:class:`marths.console.LiveConsole`, or any object with ``open(loop, n_max)``,
         an ``every`` attribute and ``publish(rec, k, executive, misses)``): published every ``every`` samples in the
-        slack where the record is streamed, and while a gated executive waits for the operator's arm and start
+        slack where the record is streamed, and while a gated executive waits for the operator's arm and start;
+        with ``realtime``, its optional ``keep_off(cpus)`` is told the CPUs the loop was pinned to
     """
 
     def __init__(self, substructure, compensator, setup, plant, ground_accel, dt, stroke_limits=None,
@@ -351,8 +353,13 @@ class HybridLoop:
         consecutive = 0
         misses = 0
         rt_notes = []
+        rt_snap = None
         if self.realtime:
+            rt_snap = exe.realtime_snapshot()
             rt_notes = exe.apply_realtime(**{k: v for k, v in self.realtime.items() if k != "spin_us"})
+            keep_off = getattr(live, "keep_off", None)
+            if callable(keep_off) and hasattr(os, "sched_getaffinity"):
+                keep_off(os.sched_getaffinity(0))       # the live view's processes leave the loop's CPU to it
         gc_was = gc.isenabled()
         gc.collect()
         gc.freeze()          # what exists now is never collected: no full collection can stall the run
@@ -523,6 +530,8 @@ class HybridLoop:
             gc.unfreeze()
             if gc_was:
                 gc.enable()
+            if rt_snap is not None:     # the process as it was before the run (a Python session goes on)
+                exe.restore_realtime(rt_snap, bool(self.realtime.get("lock_memory")))
             if saved_limits is not None:  # the limits given to this loop are this run's, not the setup's
                 setup.stroke_limits[:] = saved_limits
             close = getattr(sub, "close", None)

@@ -399,6 +399,14 @@ def fingerprint(c: Campaign) -> str:
     return hashlib.sha256(json.dumps([c.kind, base], sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def identity(c: Campaign) -> str:
+    """The campaign's identity: its base test, seeds and axes, not its number of samples. Runs are numbered sample
+    by sample and each sample's values depend on its index alone, so more samples append runs to the same folder
+    (the runs done before are kept) and fewer leave the others' files unused."""
+    what = [fingerprint(c), c.seed, c.noise_seeds, [[k, v] for k, v in c.grid.items()], c.random]
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
 def compensator_label(c: Campaign, params: dict) -> str:
     if "compensation.mode" in params:
         return str(params["compensation.mode"])
@@ -671,7 +679,7 @@ def run_campaign(source, *, workers: int | None = None, scheduler: str | None = 
     """
     c = source if isinstance(source, Campaign) else load_campaign(source, name)
     runs = plan(c)
-    ident = hashlib.sha256(json.dumps([fingerprint(c), [r.id for r in runs]]).encode()).hexdigest()[:16]
+    ident = identity(c)
     folder = campaign_folder(c, Path(output or "marths_output"), ident, overwrite)
     runs_dir = folder / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
