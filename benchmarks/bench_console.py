@@ -214,8 +214,13 @@ def main():
     if "browser" in med and ("console" in med or "plain" in med):
         ref = "console" if "console" in med else "plain"
         d = 100 * (med["browser"]["step_us_median"] / med[ref]["step_us_median"] - 1)
-        print(f"  browser attached vs {ref}: step median {d:+.1f} %, compute p99.9 "
-              f"{med['browser']['compute_p999_pct']:.1f} % of the period")
+        # the same comparison round by round (the variants of a round run back to back: the host's drift between
+        # rounds, often larger than the effect, cancels in the ratio), and its median over the rounds
+        paired = [100 * (b["step_us_median"] / r["step_us_median"] - 1) for b, r in zip(rows["browser"], rows[ref])]
+        print(f"  browser attached vs {ref}: step median {d:+.1f} % (the medians' ratio), round by round "
+              f"{', '.join(f'{x:+.0f}' for x in paired)} %: median {statistics.median(paired):+.1f} %; compute "
+              f"p99.9 {med['browser']['compute_p999_pct']:.1f} % of the period")
+        med["browser"]["step_vs_" + ref + "_pct_paired_median"] = statistics.median(paired)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"benchmark": "bench_console", "duration_s": args.duration, "repeat": args.repeat,

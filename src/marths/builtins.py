@@ -6,7 +6,6 @@ the built-ins are selected, validated and listed exactly like a plug-in. Heavy i
 
 from __future__ import annotations
 
-import numpy as np
 
 from .errors import ConfigError
 from .registry import register

@@ -226,7 +226,6 @@ class HybridLoop:
         setup.inverse(u, q)
         plant.step(np.zeros_like(q))
         sub.step(self.ag[0], self.ag[0], setup.f)
-        p = self.policy
         z = np.zeros(len(q))
         exe.check_readings(q, z, np.ones(len(q)), plant.load_cells, np.ones(len(plant.load_cells)), setup.y,
                            setup.y, np.ones(len(setup.y)), True, plant.sensors, plant.sensors.copy(),

@@ -651,12 +651,10 @@ def _start_client(workers: int | None, scheduler: str | None, processes: bool, q
         return client, None
     n = workers if workers is not None else len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
         else (os.cpu_count() or 1)
-    try:
-        import bokeh  # noqa: F401
+    import importlib.util
 
-        dash = "127.0.0.1:0" if dashboard else None
-    except ImportError:
-        dash = None
+    # the dashboard needs bokeh (a dependency of marths; without it, no dashboard and a line saying so)
+    dash = "127.0.0.1:0" if dashboard and importlib.util.find_spec("bokeh") is not None else None
     where = {"host": "127.0.0.1"} if processes else {}   # threads: the in-process transport, no socket at all
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=dash,
                            silence_logs=logging.ERROR, **where)

@@ -8,7 +8,6 @@ MyCompensator(...))``. :class:`Blocks` is the assembled test, a public value: bu
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
