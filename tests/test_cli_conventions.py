@@ -146,7 +146,9 @@ def short(readme_folder):
 def test_json_of_run_compare_simulate(short):
     d = check("run", ["--duration", "2", "-q"], short)
     assert d["output"] in d["files"] and d["config"]["plant"] == "identified" and d["config"]["seed"] == 0
-    d = check("run", ["--duration", "2", "-q", "--pace"], short)
+    # the deadline watchdog off: the suite's other worker shares the two cores (what is checked is the JSON)
+    Path(short, "paced.toml").write_text('[interlocks]\ndeadline = "continue"\n')
+    d = check("run", ["paced.toml", "--duration", "2", "-q", "--pace"], short)
     assert isinstance(d["timing"]["deadline_misses"], int)
     d = check("compare", ["--duration", "2", "-q", "--name", "cmp"], short)
     assert Path(short, d["figure"]).name == "cmp_ssp_compare.png" and len(d["files"]) >= 4

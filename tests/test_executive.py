@@ -108,7 +108,7 @@ def test_a_deadline_storm_trips_the_watchdog(tmp_path):
 
 def test_the_operator_holds_and_resumes_from_another_thread(tmp_path):
     blocks = marths.build(overrides=base(tmp_path, executive={"hold_timeout_s": 5.0}, loop={"pace": True},
-                                         record={"duration": 2.0}))
+                                         record={"duration": 2.0}, interlocks={"deadline": "continue"}))
     ex = exe.Executive()
 
     def operator():
@@ -129,8 +129,9 @@ def test_the_operator_holds_and_resumes_from_another_thread(tmp_path):
 
 
 def test_sigterm_ramps_to_rest_and_records_the_reason(tmp_path):
-    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", "--pace", "-q", "--no-figures", "--output",
-                          str(tmp_path), "--name", "term", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    (tmp_path / "term.toml").write_text('[interlocks]\ndeadline = "continue"\n')   # a busy host: SIGTERM only
+    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", str(tmp_path / "term.toml"), "--pace", "-q",
+                          "--no-figures", "--output", str(tmp_path), "--name", "term", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     for _ in range(1200):      # the record appears as the loop starts (after the design, slower on a busy host)
         if (tmp_path / "term.h5").exists() or p.poll() is not None:
