@@ -337,11 +337,7 @@ class HybridLoop:
         ex.tripped, ex.reason = "", ""
         ex.go(exe.ARMED, 0, dt, ("operator arm: " if ex.gated else "") + "blocks reset, first reading taken")
         if not self._await_operator("start", rec):
-            if saved_limits is not None:
-                setup.stroke_limits[:] = saved_limits
-            close = getattr(sub, "close", None)
-            if callable(close):
-                close()
+            self._release(saved_limits)
             return self._stopped_by_operator(rec, step_ns)
         ex.go(exe.RAMP_IN if ramp_in else exe.RUNNING, 0, dt, "operator start" if ex.gated else "start")
         live_every = live.every if live is not None else 0
@@ -531,11 +527,7 @@ class HybridLoop:
                 gc.enable()
             if rt_snap is not None:     # the process as it was before the run (a Python session goes on)
                 exe.restore_realtime(rt_snap, bool(self.realtime.get("lock_memory")))
-            if saved_limits is not None:  # the limits given to this loop are this run's, not the setup's
-                setup.stroke_limits[:] = saved_limits
-            close = getattr(sub, "close", None)
-            if callable(close):
-                close()
+            self._release(saved_limits)
         wall_s = (clock() - t_start) / 1e9
         if self.progress is not None:
             self.progress(min(j, n), n)
@@ -551,6 +543,15 @@ class HybridLoop:
             realtime["notes"] = rt_notes
         return LoopResult(data, j, step_ns[:k], aborted, reason, misses, wall_s, dict(self.layout), samples=k,
                           state=ex.state_name(), interlock=ex.tripped, trail=ex.trail_dicts(), realtime=realtime)
+
+    def _release(self, saved_limits) -> None:
+        """The run is over (or never started): the setup gets its own stroke limits back (those given to this loop
+        are this run's) and a substructure that holds a connection closes it."""
+        if saved_limits is not None:
+            self.setup.stroke_limits[:] = saved_limits
+        close = getattr(self.sub, "close", None)
+        if callable(close):
+            close()
 
     def _await_operator(self, what: str, rec) -> bool:
         """A gated executive waits for the operator's ``what`` (arm, start), the live view published meanwhile."""

@@ -67,6 +67,17 @@ def _where(path) -> str:
     return f"campaign '{path}': " if path is not None else "campaign: "
 
 
+def _table(data: dict, name: str, allowed, where: str) -> dict:
+    """The file's table ``[name]`` (empty when absent), each of its keys one of ``allowed``: else one line naming it."""
+    t = data.get(name, {})
+    if not isinstance(t, dict):
+        raise ConfigError(f"{where}[{name}] must be a table")
+    for k in t:
+        if k not in allowed:
+            raise ConfigError(f"{where}unknown key '{name}.{k}' (allowed: {', '.join(sorted(allowed))})")
+    return t
+
+
 def load_campaign(source, name: str | None = None) -> Campaign:
     """Read and validate a campaign file (a path, or a dict of its tables). Raises ConfigError with one line."""
     path = None
@@ -84,12 +95,7 @@ def load_campaign(source, name: str | None = None) -> Campaign:
     if unknown:
         raise ConfigError(f"{where}unknown table [{sorted(unknown)[0]}] (allowed: [campaign], [set], [grid], "
                           "[random], [benchmark])")
-    head = data.get("campaign", {})
-    if not isinstance(head, dict):
-        raise ConfigError(f"{where}[campaign] must be a table")
-    for k in head:
-        if k not in CAMPAIGN_KEYS:
-            raise ConfigError(f"{where}unknown key 'campaign.{k}' (allowed: {', '.join(sorted(CAMPAIGN_KEYS))})")
+    head = _table(data, "campaign", CAMPAIGN_KEYS, where)
     if "base" in head and "benchmark" in head:
         raise ConfigError(f"{where}campaign.base and campaign.benchmark exclude each other: one base test")
     seed = head.get("seed", 0)
@@ -107,12 +113,7 @@ def load_campaign(source, name: str | None = None) -> Campaign:
         if bench not in ("vrths", "marths"):
             raise ConfigError(f"{where}campaign.benchmark = {bench!r} is not one of vrths, marths")
         kind = bench
-        opts = data.get("benchmark", {})
-        if not isinstance(opts, dict):
-            raise ConfigError(f"{where}[benchmark] must be a table")
-        for k in opts:
-            if k not in BENCHMARK_OPTIONS:
-                raise ConfigError(f"{where}unknown key 'benchmark.{k}' (allowed: {', '.join(sorted(BENCHMARK_OPTIONS))})")
+        opts = _table(data, "benchmark", BENCHMARK_OPTIONS, where)
         if fixed:
             raise ConfigError(f"{where}[set] applies to a run configuration; a benchmark's options go in [benchmark]")
         base = _benchmark_base(kind, opts, where)
