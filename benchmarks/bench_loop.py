@@ -5,11 +5,14 @@ plant, substructure) and the real-time factor, the median over ``--repeat`` runs
 prints the median cost of each block called alone, to show where the time goes.
 
     python benchmarks/bench_loop.py [--setup platform|actuators|coupler2] [--rate HZ] [--repeat 5] [--duration 30]
-                                    [--realtime] [--json out.json]
+                                    [--realtime [--idle-ab]] [--json out.json]
 
 ``--realtime`` paces the loop against the wall clock with the real-time settings the system permits (SCHED_FIFO,
-locked memory, the last CPU; notes where refused) and prints, per run, the deadline misses (count and longest run),
-the lateness and compute percentiles and the closest and widest spacing of consecutive plant steps.
+locked memory, the last CPU, the CPUs kept out of idle states; notes where refused) and prints, per run, the deadline
+misses (count and longest run), the lateness and compute percentiles and the closest and widest spacing of
+consecutive plant steps. ``--idle-ab`` runs each round twice, interleaved: as ``--realtime`` does, and without the
+CPU latency request (the CPUs free to halt between steps), so what keeping them awake is worth shows on a drifting
+host.
 
 ``--setup platform`` (default) is the Chapter 7 test (six-actuator LBCB, ff+fb, 1 kHz); ``actuators`` is
 examples/uniaxial.toml (one actuator, LTI plant with its DAQ, PI + phase lead; the benchmark's 4096 Hz by default);
@@ -36,14 +39,17 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CONFIGS = {"platform": None, "actuators": EXAMPLES / "uniaxial.toml", "coupler2": EXAMPLES / "coupler2.toml"}
 
 
-def one_run(cfg):
+def one_run(cfg, awake=True):
+    """One run; ``awake=False`` leaves out the real-time request's CPU latency (idle states allowed)."""
     from marths.loop.executive import policy_from_config
     from marths.procedures.hybrid_test import realtime_request
 
     b = build(cfg)
+    rt = realtime_request(cfg)
+    if rt is not None and not awake:
+        rt = {k: v for k, v in rt.items() if k != "cpu_latency_us"}
     loop = HybridLoop(b.substructure, b.compensator, b.setup, b.plant, b.ground_accel, cfg["loop"]["dt"],
-                      pace=cfg["loop"]["pace"], policy=policy_from_config(cfg, b.setup),
-                      realtime=realtime_request(cfg))
+                      pace=cfg["loop"]["pace"], policy=policy_from_config(cfg, b.setup), realtime=rt)
     res = loop.run()
     t = res.timing(cfg["loop"]["dt"])
     t["aborted"] = res.abort_reason if res.aborted else ""   # a watchdog trip is a figure too, not a crash
@@ -85,8 +91,12 @@ def main():
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--realtime", action="store_true", help="pace against the wall clock with the real-time "
                     "settings the system permits, and print the deadline figures")
+    ap.add_argument("--idle-ab", action="store_true", help="with --realtime: each round also runs without the CPU "
+                    "latency request (the CPUs free to enter idle states), interleaved, and prints both")
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args()
+    if args.idle_ab and not args.realtime:
+        raise SystemExit("--idle-ab needs --realtime")
     over = {"record": {"duration": args.duration}}
     if args.realtime:
         over["loop"] = {"pace": True, "realtime": True}
@@ -96,45 +106,56 @@ def main():
     cfg = load_config(src, over)
     one_run(load_config(src, {**over, "record": {"duration": 0.5}, "loop": {**over.get("loop", {}), "pace": False,
                                                                              "realtime": False}}))  # warm up
-    runs = []
+    variants = ("awake", "idle") if args.idle_ab else ("awake",)
+    runs = {v: [] for v in variants}
     for i in range(args.repeat):
-        t, b = one_run(cfg)
-        runs.append(t)
-        print(f"  run {i + 1}: median {t['step_us_median']:.1f} us, p99 {t['step_us_p99']:.1f} us, "
-              f"real-time factor {t['realtime_factor']:.1f}")
-        if args.realtime:
-            print(f"         deadline misses {t['deadline_misses']} (longest run {t['longest_miss_run']}), lateness "
-                  f"p50/p99/max {t['lateness_us_p50']:.1f}/{t['lateness_us_p99']:.1f}/{t['lateness_us_max']:.1f} "
-                  f"us, compute p50/p99/p99.9/max {t['compute_us_p50']:.1f}/{t['compute_us_p99']:.1f}/"
-                  f"{t['compute_us_p999']:.1f}/{t['compute_us_max']:.1f} us, plant-step spacing min/max "
-                  f"{t['step_gap_us_min']:.1f}/{t['step_gap_us_max']:.1f} us" + (f"; notes: {t['notes']}"
-                                                                                 if t.get("notes") else "")
-                  + (f"; ABORTED: {t['aborted']}" if t["aborted"] else ""))
+        for v in variants:
+            t, b = one_run(cfg, awake=v == "awake")
+            runs[v].append(t)
+            label = f" ({v})" if args.idle_ab else ""
+            print(f"  run {i + 1}{label}: median {t['step_us_median']:.1f} us, p99 {t['step_us_p99']:.1f} us, "
+                  f"real-time factor {t['realtime_factor']:.1f}")
+            if args.realtime:
+                print(f"         deadline misses {t['deadline_misses']} (longest run {t['longest_miss_run']}), lateness "
+                      f"p50/p99/max {t['lateness_us_p50']:.1f}/{t['lateness_us_p99']:.1f}/{t['lateness_us_max']:.1f} "
+                      f"us, compute p50/p99/p99.9/max {t['compute_us_p50']:.1f}/{t['compute_us_p99']:.1f}/"
+                      f"{t['compute_us_p999']:.1f}/{t['compute_us_max']:.1f} us, plant-step spacing min/max "
+                      f"{t['step_gap_us_min']:.1f}/{t['step_gap_us_max']:.1f} us" + (f"; notes: {t['notes']}"
+                                                                                     if t.get("notes") else "")
+                      + (f"; ABORTED: {t['aborted']}" if t["aborted"] else ""), flush=True)
     keys = ["step_us_median", "step_us_p99", "realtime_factor"]
     if args.realtime:
         keys += ["deadline_misses", "longest_miss_run", "lateness_us_p99", "lateness_us_max", "compute_us_p99",
                  "compute_us_p999", "compute_us_max", "step_gap_us_min", "step_gap_us_max", "jitter_us_p99"]
-    res = {k: statistics.median(r[k] for r in runs) for k in keys}
-    res["aborted_runs"] = sum(bool(r["aborted"]) for r in runs)
-    blocks = block_costs(b)
+    med = {}
+    for v in variants:
+        med[v] = {k: statistics.median(r[k] for r in runs[v]) for k in keys}
+        med[v]["aborted_runs"] = sum(bool(r["aborted"]) for r in runs[v])
+    res = med["awake"]
     dt = cfg["loop"]["dt"]
     period_us = 1e6 * dt
     print(f"whole loop, {args.setup} setup ({cfg['plant']['model']} plant, {cfg['compensation']['mode']} "
           f"compensation), {args.duration:g} s of El Centro 10 %, {1 / dt:g} Hz, median of {args.repeat} runs:")
-    print(f"  step median {res['step_us_median']:.1f} us   p99 {res['step_us_p99']:.1f} us   "
-          f"real-time factor {res['realtime_factor']:.1f}   (period {period_us:.1f} us)")
-    if args.realtime:
-        print(f"  paced: misses {res['deadline_misses']:g} (longest run {res['longest_miss_run']:g}), lateness p99 "
-              f"{res['lateness_us_p99']:.1f} us, compute p99.9 {res['compute_us_p999']:.1f} us "
-              f"({100 * res['compute_us_p999'] / period_us:.1f} % of the period), plant steps at least "
-              f"{res['step_gap_us_min']:.1f} us apart; {res['aborted_runs']} of {args.repeat} runs aborted")
+    for v in variants:
+        r = med[v]
+        if args.idle_ab:
+            print(f" {'CPUs kept awake (the default)' if v == 'awake' else 'CPUs free to idle'}:")
+        print(f"  step median {r['step_us_median']:.1f} us   p99 {r['step_us_p99']:.1f} us   "
+              f"real-time factor {r['realtime_factor']:.1f}   (period {period_us:.1f} us)")
+        if args.realtime:
+            print(f"  paced: misses {r['deadline_misses']:g} (longest run {r['longest_miss_run']:g}), lateness p99 "
+                  f"{r['lateness_us_p99']:.1f} us, compute p99.9 {r['compute_us_p999']:.1f} us "
+                  f"({100 * r['compute_us_p999'] / period_us:.1f} % of the period), plant steps at least "
+                  f"{r['step_gap_us_min']:.1f} us apart; {r['aborted_runs']} of {args.repeat} runs aborted")
+    blocks = block_costs(b)
     print("blocks alone (median us per call):")
     for k, v in blocks.items():
         print(f"  {k:<45} {v:6.2f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"benchmark": "bench_loop", "setup": args.setup, "rate_hz": 1 / dt,
-                       "duration_s": args.duration, "repeat": args.repeat, **res, "blocks_us": blocks, "runs": runs,
+                       "duration_s": args.duration, "repeat": args.repeat, **res, "blocks_us": blocks,
+                       "runs": runs["awake"], **({"idle": {**med["idle"], "runs": runs["idle"]}} if args.idle_ab else {}),
                        "python": _platform.python_version(), "machine": _platform.machine(),
                        "cpus": os.cpu_count()}, fh, indent=1)
 

@@ -3,6 +3,7 @@ ramped (never a step), operator calls, signals, the wall clock's re-based deadli
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -278,6 +279,51 @@ def test_realtime_requests_refused_by_the_system_are_one_line(monkeypatch):
     with pytest.raises(marths.ConfigError, match=r"loop.priority = 80: SCHED_FIFO refused"):
         exe.apply_realtime(priority=80)
     assert exe.apply_realtime(priority=80, strict=False)[0].startswith("loop.priority = 80: SCHED_FIFO refused")
+
+
+def test_a_realtime_run_holds_its_cpu_latency_request_for_the_run_only(tmp_path, monkeypatch):
+    # the PM QoS interface: a process writes a 32-bit latency to /dev/cpu_dma_latency and the request lasts while the
+    # file stays open (the kernel's Documentation/power/pm_qos_interface.rst); here a file stands in for the device
+    dev = tmp_path / "cpu_dma_latency"
+    dev.write_bytes(b"")
+    monkeypatch.setattr(exe, "CPU_LATENCY_DEVICE", str(dev))
+
+    def holders():
+        return [fd for fd in os.listdir("/proc/self/fd") if os.path.realpath(f"/proc/self/fd/{fd}") == str(dev)]
+
+    seen = []
+    blocks = marths.build(overrides=base(tmp_path, record={"duration": 0.2}, loop={"realtime": True},
+                                         interlocks={"deadline": "continue"}))
+    inner = blocks.compensator
+
+    class Probe:
+        dofs = inner.dofs
+
+        def reset(self):
+            inner.reset()
+
+        def step(self, r, y, u):
+            if len(seen) < 50:
+                seen.append((dev.read_bytes(), len(holders())))
+            inner.step(r, y, u)
+
+    res = marths.run(blocks=blocks.replace(compensator=Probe()), write=False)
+    assert seen[0] == (b"", 0)                          # the warm-up calls, before the run: nothing asked yet
+    assert seen[-1] == (struct.pack("i", 0), 1)         # 0 us asked, one descriptor open while the test runs
+    assert holders() == []                             # dropped when it ends
+    assert not res.aborted
+
+
+def test_a_refused_cpu_latency_request_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setattr(exe, "CPU_LATENCY_DEVICE", str(tmp_path / "absent" / "cpu_dma_latency"))
+    with pytest.raises(marths.ConfigError, match=r"^loop.cpu_latency_us = 0: the CPU latency request was refused "
+                       r"\(.*No such file.*\): it needs write access to .*cpu_dma_latency \(root\)$"):
+        exe.apply_realtime(cpu_latency_us=0, snap={})
+    snap = {}
+    notes = exe.apply_realtime(cpu_latency_us=5, snap=snap, strict=False)
+    assert len(notes) == 1 and notes[0].startswith("loop.cpu_latency_us = 5: the CPU latency request was refused")
+    assert "cpu_latency_fd" not in snap
+    exe.restore_realtime(snap)                        # nothing held: nothing to drop
 
 
 def test_the_garbage_collector_is_paused_inside_the_loop(tmp_path):

@@ -1128,7 +1128,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--pace", action="store_true", help="pace the loop against the wall clock (each step at its "
                    "deadline, re-based after a miss)")
     r.add_argument("--realtime", action="store_true", help="--pace with the real-time settings the system permits "
-                   "(SCHED_FIFO, locked memory, a CPU of its own; docs/realtime.md)")
+                   "(SCHED_FIFO, locked memory, a CPU of its own, the CPUs kept out of idle states; docs/realtime.md)")
     r.add_argument("--live", action="store_true", help="serve the operator's console of the run (docs/console.md): "
                    "prints its URL with its token on stderr, paces the loop and waits for the operator's arm and "
                    "start on the page")

@@ -102,6 +102,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "permitted)", 1, 99, optional=True),
         "lock_memory": Key("bool", False, "lock the process's memory (mlockall; refused with a line when not "
                            "permitted)"),
+        "cpu_latency_us": Key("float", None, "longest wake-up latency the CPUs may take while the run lasts, us "
+                              "(PM QoS, /dev/cpu_dma_latency, held for the run only; refused with a line when not "
+                              "permitted): 0 keeps them out of idle states; realtime: 0 where permitted", 0.0, 1e6,
+                              optional=True),
         "spin_us": Key("float", None, "busy-wait this last part of every paced step, us (default 300; realtime: 60 % "
                        "of the period, which keeps the core awake and the step's compute time low)", 0.0, 1e6,
                        optional=True),

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -415,7 +416,14 @@ def realtime_snapshot() -> dict:
 
 
 def restore_realtime(snap: dict, locked: bool = False) -> None:
-    """Undo :func:`apply_realtime`: the CPUs and scheduling of ``snap``, and the memory unlocked if it was locked."""
+    """Undo :func:`apply_realtime`: the CPUs and scheduling of ``snap``, the CPU latency request dropped, and the
+    memory unlocked if it was locked."""
+    fd = snap.pop("cpu_latency_fd", None)
+    if fd is not None:
+        try:
+            os.close(fd)                    # the kernel drops the request with its last holder
+        except OSError:
+            pass
     try:
         if "policy" in snap and os.sched_getscheduler(0) != snap["policy"]:
             os.sched_setscheduler(0, snap["policy"], os.sched_param(snap["priority"]))
@@ -436,10 +444,20 @@ def restore_realtime(snap: dict, locked: bool = False) -> None:
             pass
 
 
-def apply_realtime(cpu=None, priority=None, lock_memory=False, strict=True) -> list[str]:
-    """CPU affinity, SCHED_FIFO and locked memory for the loop's process. With ``strict`` a request that the system
-    refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note. Returns notes.
-    :func:`realtime_snapshot` before and :func:`restore_realtime` after undo it."""
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+
+
+def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=None, strict=True,
+                   snap: dict | None = None) -> list[str]:
+    """CPU affinity, SCHED_FIFO, locked memory and a CPU latency request for the loop's process. With ``strict`` a
+    request that the system refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note.
+    Returns notes. :func:`realtime_snapshot` before and :func:`restore_realtime` after undo it.
+
+    ``cpu_latency_us``: the longest wake-up latency the CPUs may take while the run lasts, through the kernel's PM
+    QoS interface (the number written to ``/dev/cpu_dma_latency``, held while the file stays open, as cyclictest
+    does): 0 keeps every CPU out of its idle states, so the loop's sleep ends on a core that stayed awake, its caches
+    warm, instead of one that halted (on a VM: that went back to the hypervisor). The open file is kept in ``snap``
+    (``cpu_latency_fd``), which :func:`restore_realtime` closes; without ``snap`` the request is not made."""
     notes = []
 
     def refuse(key, value, why):
@@ -471,6 +489,18 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, strict=True) -> l
         except (OSError, AttributeError) as exc:
             refuse("lock_memory", "true", f"mlockall refused ({exc}): it needs CAP_IPC_LOCK or a large enough "
                    "RLIMIT_MEMLOCK (ulimit -l)")
+    if cpu_latency_us is not None and snap is not None:
+        try:
+            fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+            try:
+                os.write(fd, struct.pack("i", int(cpu_latency_us)))
+            except OSError:
+                os.close(fd)
+                raise
+            snap["cpu_latency_fd"] = fd
+        except OSError as exc:
+            refuse("cpu_latency_us", f"{cpu_latency_us:g}", f"the CPU latency request was refused ({exc}): it needs "
+                   f"write access to {CPU_LATENCY_DEVICE} (root)")
     return notes
 
 

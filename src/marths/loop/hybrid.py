@@ -351,7 +351,7 @@ class HybridLoop:
         rt_snap = None
         if self.realtime:
             rt_snap = exe.realtime_snapshot()
-            rt_notes = exe.apply_realtime(**{k: v for k, v in self.realtime.items() if k != "spin_us"})
+            rt_notes = exe.apply_realtime(**{k: v for k, v in self.realtime.items() if k != "spin_us"}, snap=rt_snap)
             keep_off = getattr(live, "keep_off", None)
             if callable(keep_off) and hasattr(os, "sched_getaffinity"):
                 keep_off(os.sched_getaffinity(0))       # the live view's processes leave the loop's CPU to it

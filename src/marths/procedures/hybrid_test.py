@@ -244,19 +244,23 @@ def active_dofs(blocks: Blocks, data: dict) -> list[str]:
 
 def realtime_request(cfg: dict) -> dict | None:
     """What ``[loop]`` asks of the system: explicit keys are refused with a line when not permitted; ``realtime``
-    alone asks for SCHED_FIFO 50, locked memory and the last CPU where they are permitted (notes where not)."""
+    alone asks for SCHED_FIFO 50, locked memory, the last CPU and CPUs kept out of idle states (a CPU latency of 0)
+    where they are permitted (notes where not)."""
     import os
 
     lp = cfg["loop"]
     explicit = {k: lp[k] for k in ("cpu", "priority") if lp[k] is not None}
     if lp["lock_memory"]:
         explicit["lock_memory"] = True
+    if lp["cpu_latency_us"] is not None:
+        explicit["cpu_latency_us"] = float(lp["cpu_latency_us"])
     spin = {"spin_us": float(lp["spin_us"])} if lp["spin_us"] is not None else {}
     if explicit:
         return {**explicit, **spin, "strict": True}
     if lp["realtime"]:
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True, "strict": False,
+        return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True,
+                "cpu_latency_us": 0.0, "strict": False,
                 "spin_us": spin.get("spin_us", 0.6e6 * lp["dt"])}
     return spin or None
 
