@@ -6,10 +6,12 @@ Each variant is the real command in its own process (``marths run ... --json``):
 period), its median step time, the deadline misses, and for the console variants the loop's publish cost (``console``
 in the run's JSON); for the browser the page's update rate and its sample-to-screen latency (the newest row's publish
 time, the loop's wall clock, against the browser's clock once the frame is painted). The variants are interleaved in
-each of ``--repeat`` rounds; the medians over the rounds are printed and written to ``--json``.
+each of ``--repeat`` rounds; the medians over the rounds are printed and written to ``--json``. ``--idle-ab`` (with
+``--realtime``) adds every variant as ``VARIANT/idle``, interleaved: the same real-time settings with the CPUs free to
+enter idle states between steps (no CPU latency request), which ``--realtime`` otherwise forbids.
 
     python benchmarks/bench_console.py [--repeat 3] [--duration 10] [--plant identified|physical] [--realtime]
-                                       [--browser-cpus 0] [--variants plain,console,browser,closed]
+                                       [--browser-cpus 0] [--variants plain,console,browser,closed] [--idle-ab]
                                        [--screenshot docs/figures/console.png] [--json bench_console.json]
 
 Needs playwright and Debian's chromium (the test extra, .ci/run).
@@ -154,6 +156,9 @@ def main():
     ap.add_argument("--browser-cpus", metavar="LIST", help="run the browser on these CPUs only (e.g. 0): what an "
                     "isolated core for the loop gives (docs/realtime.md); with --realtime the loop takes the last CPU")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    ap.add_argument("--idle-ab", action="store_true", help="with --realtime: every variant also as VARIANT/idle, "
+                    "interleaved: the same real-time settings but the CPUs free to enter idle states (no CPU latency "
+                    "request; docs/realtime.md)")
     ap.add_argument("--screenshot", help="write a screenshot of the page during the first browser run (PNG)")
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args()
@@ -161,6 +166,10 @@ def main():
     for v in variants:
         if v not in VARIANTS:
             raise SystemExit(f"--variants: {v!r} is not one of {', '.join(VARIANTS)}")
+    if args.idle_ab and not args.realtime:
+        raise SystemExit("--idle-ab needs --realtime")
+    if args.idle_ab:
+        variants = [w for v in variants for w in (v, v + "/idle")]
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         raise SystemExit("no chromium on PATH (apt-get install chromium)")
@@ -171,6 +180,12 @@ def main():
             "--output", "runs"]
     if args.plant == "physical":
         base += ["--specimen", "steel-column"]
+    # --realtime without its CPU latency request: the same settings given explicitly (docs/realtime.md)
+    cpus = sorted(os.sched_getaffinity(0))
+    idle_cfg = Path(cwd) / "idle.toml"
+    idle_cfg.write_text(f"[loop]\npace = true\ncpu = {cpus[-1]}\npriority = 50\nlock_memory = true\n"
+                        f"spin_us = 600\n")
+    idle_base = [str(idle_cfg), *base[1:]]
     rows = {v: [] for v in variants}
     everywhere = os.sched_getaffinity(0)
     if args.browser_cpus:            # the browser (and playwright's driver) inherit this; the runs do not
@@ -183,7 +198,9 @@ def main():
         shot = args.screenshot
         for i in range(args.repeat):
             for v in variants:
-                r = one(v, base, cwd, browser, shot if v == "browser" else None, args.duration)
+                idle = v.endswith("/idle")
+                r = one(v.split("/")[0], idle_base if idle else base, cwd, browser,
+                        shot if v == "browser" else None, args.duration)
                 if v == "browser" and shot:
                     shot = None
                 f = figures(r)
@@ -211,16 +228,19 @@ def main():
             line += (f"   page {m['updates_hz']:.1f} Hz, sample->screen p50 {m['latency_ms_p50']:.0f} ms, p99 "
                      f"{m['latency_ms_p99']:.0f} ms, max {m['latency_ms_max']:.0f} ms")
         print(line)
-    if "browser" in med and ("console" in med or "plain" in med):
-        ref = "console" if "console" in med else "plain"
-        d = 100 * (med["browser"]["step_us_median"] / med[ref]["step_us_median"] - 1)
+    for sfx in ("", "/idle"):
+        b_, c_, p_ = "browser" + sfx, "console" + sfx, "plain" + sfx
+        if b_ not in med or (c_ not in med and p_ not in med):
+            continue
+        ref = c_ if c_ in med else p_
+        d = 100 * (med[b_]["step_us_median"] / med[ref]["step_us_median"] - 1)
         # the same comparison round by round (the variants of a round run back to back: the host's drift between
         # rounds, often larger than the effect, cancels in the ratio), and its median over the rounds
-        paired = [100 * (b["step_us_median"] / r["step_us_median"] - 1) for b, r in zip(rows["browser"], rows[ref])]
-        print(f"  browser attached vs {ref}: step median {d:+.1f} % (the medians' ratio), round by round "
+        paired = [100 * (b["step_us_median"] / r["step_us_median"] - 1) for b, r in zip(rows[b_], rows[ref])]
+        print(f"  {b_} attached vs {ref}: step median {d:+.1f} % (the medians' ratio), round by round "
               f"{', '.join(f'{x:+.0f}' for x in paired)} %: median {statistics.median(paired):+.1f} %; compute "
-              f"p99.9 {med['browser']['compute_p999_pct']:.1f} % of the period")
-        med["browser"]["step_vs_" + ref + "_pct_paired_median"] = statistics.median(paired)
+              f"p99.9 {med[b_]['compute_p999_pct']:.1f} % of the period")
+        med[b_]["step_vs_" + ref.split("/")[0] + "_pct_paired_median"] = statistics.median(paired)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"benchmark": "bench_console", "duration_s": args.duration, "repeat": args.repeat,
