@@ -377,3 +377,20 @@ def test_a_multi_rate_model_through_the_loop(tmp_path):
     assert mr["attrs"]["rate_divisor"] == 4
     t = mr["arrays"]["time"]
     assert np.allclose(np.diff(t), 0.004) and len(t) == 8001 // 4 + 1
+
+
+def test_realtime_settings_the_system_refuses_are_printed_as_notes(tmp_path, monkeypatch, capsys):
+    import json
+
+    from marths.cli import main
+
+    monkeypatch.setattr(exe, "CPU_LATENCY_DEVICE", str(tmp_path / "absent" / "cpu_dma_latency"))
+    cfg = tmp_path / "t.toml"
+    cfg.write_text('[interlocks]\ndeadline = "continue"\n')
+    rc = main(["run", str(cfg), "--realtime", "--duration", "0.2", "--no-figures", "--output", str(tmp_path / "o"),
+               "--json"])
+    out = capsys.readouterr()
+    assert rc == 0
+    assert "marths: note: loop.cpu_latency_us = 0: the CPU latency request was refused" in out.err
+    notes = json.loads(out.out)["timing"]["notes"]
+    assert [n for n in notes if n.startswith("loop.cpu_latency_us = 0: ")]

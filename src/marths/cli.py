@@ -292,6 +292,8 @@ def cmd_run(args) -> int:
     finally:
         if live is not None:
             live.close()
+    for n in result.summary["timing"].get("notes", ()):    # real-time settings the system refused
+        _say(args, f"marths: note: {n}")
     if live is not None:     # what publishing for the console cost the loop
         result.summary["console"] = live.publish_stats()
     if args.json:

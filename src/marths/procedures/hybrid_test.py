@@ -378,8 +378,9 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         "dt": dt,
         "steps": res.steps,
         "metrics": {k: metrics[k] for k in (*active, "crosstalk_peak") if k in metrics},
-        "timing": {k: timing.get(k) for k in ("step_us_median", "step_us_p99", "realtime_factor")
-                   + (paced if cfg["loop"]["pace"] else ())},
+        "timing": {**{k: timing.get(k) for k in ("step_us_median", "step_us_p99", "realtime_factor")
+                      + (paced if cfg["loop"]["pace"] else ())},
+                   **({"notes": list(timing["notes"])} if timing.get("notes") else {})},   # refused settings
         "output": str(output) if output is not None else None,
         "setup": setup_info,
         "assessment": assessment,
