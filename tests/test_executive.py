@@ -281,6 +281,20 @@ def test_realtime_requests_refused_by_the_system_are_one_line(monkeypatch):
     assert exe.apply_realtime(priority=80, strict=False)[0].startswith("loop.priority = 80: SCHED_FIFO refused")
 
 
+class Probe:
+    """A compensator that calls ``look()`` at every step, then steps ``inner``: what the loop does inside a run."""
+
+    def __init__(self, inner, look):
+        self.inner, self.look, self.dofs = inner, look, inner.dofs
+
+    def reset(self):
+        self.inner.reset()
+
+    def step(self, r, y, u):
+        self.look()
+        self.inner.step(r, y, u)
+
+
 def test_a_realtime_run_holds_its_cpu_latency_request_for_the_run_only(tmp_path, monkeypatch):
     # the PM QoS interface: a process writes a 32-bit latency to /dev/cpu_dma_latency and the request lasts while the
     # file stays open (the kernel's Documentation/power/pm_qos_interface.rst); here a file stands in for the device
@@ -294,20 +308,12 @@ def test_a_realtime_run_holds_its_cpu_latency_request_for_the_run_only(tmp_path,
     seen = []
     blocks = marths.build(overrides=base(tmp_path, record={"duration": 0.2}, loop={"realtime": True},
                                          interlocks={"deadline": "continue"}))
-    inner = blocks.compensator
 
-    class Probe:
-        dofs = inner.dofs
+    def look():
+        if len(seen) < 50:
+            seen.append((dev.read_bytes(), len(holders())))
 
-        def reset(self):
-            inner.reset()
-
-        def step(self, r, y, u):
-            if len(seen) < 50:
-                seen.append((dev.read_bytes(), len(holders())))
-            inner.step(r, y, u)
-
-    res = marths.run(blocks=blocks.replace(compensator=Probe()), write=False)
+    res = marths.run(blocks=blocks.replace(compensator=Probe(blocks.compensator, look)), write=False)
     assert seen[0] == (b"", 0)                          # the warm-up calls, before the run: nothing asked yet
     assert seen[-1] == (struct.pack("i", 0), 1)         # 0 us asked, one descriptor open while the test runs
     assert holders() == []                             # dropped when it ends
@@ -329,19 +335,9 @@ def test_a_refused_cpu_latency_request_is_one_line(tmp_path, monkeypatch):
 def test_the_garbage_collector_is_paused_inside_the_loop(tmp_path):
     seen = []
     blocks = marths.build(overrides=base(tmp_path, record={"duration": 0.2}))
-    inner = blocks.compensator
-
-    class Probe:
-        dofs = inner.dofs
-
-        def reset(self):
-            inner.reset()
-
-        def step(self, r, y, u):
-            seen.append(__import__("gc").isenabled())
-            inner.step(r, y, u)
-
-    marths.run(blocks=blocks.replace(compensator=Probe()), write=False)
+    marths.run(blocks=blocks.replace(compensator=Probe(blocks.compensator,
+                                                       lambda: seen.append(__import__("gc").isenabled()))),
+               write=False)
     assert seen and not any(seen[2:])       # the warm-up calls come before the pause
     assert __import__("gc").isenabled()
 
