@@ -8,10 +8,13 @@ in the run's JSON); for the browser the page's update rate and its sample-to-scr
 time, the loop's wall clock, against the browser's clock once the frame is painted). The variants are interleaved in
 each of ``--repeat`` rounds; the medians over the rounds are printed and written to ``--json``. ``--idle-ab`` (with
 ``--realtime``) adds every variant as ``VARIANT/idle``, interleaved: the same real-time settings with the CPUs free to
-enter idle states between steps (no CPU latency request), which ``--realtime`` otherwise forbids.
+enter idle states between steps (no CPU latency request), which ``--realtime`` otherwise forbids. ``--shield`` runs
+with ``[loop] shield = true`` (every other process, the browser included, off the loop's CPU for the run);
+``--shield-ab`` adds every variant as ``VARIANT/shield``, interleaved.
 
     python benchmarks/bench_console.py [--repeat 3] [--duration 10] [--plant identified|physical] [--realtime]
                                        [--browser-cpus 0] [--variants plain,console,browser,closed] [--idle-ab]
+                                       [--shield | --shield-ab]
                                        [--screenshot docs/figures/console.png] [--json bench_console.json]
 
 Needs playwright and Debian's chromium (the test extra, .ci/run).
@@ -156,6 +159,10 @@ def main():
     ap.add_argument("--browser-cpus", metavar="LIST", help="run the browser on these CPUs only (e.g. 0): what an "
                     "isolated core for the loop gives (docs/realtime.md); with --realtime the loop takes the last CPU")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    ap.add_argument("--shield", action="store_true", help="with --realtime: [loop] shield = true, the other "
+                    "processes (the browser too) moved off the loop's CPU while each run lasts (docs/realtime.md)")
+    ap.add_argument("--shield-ab", action="store_true", help="with --realtime: every variant also as VARIANT/shield, "
+                    "interleaved")
     ap.add_argument("--idle-ab", action="store_true", help="with --realtime: every variant also as VARIANT/idle, "
                     "interleaved: the same real-time settings but the CPUs free to enter idle states (no CPU latency "
                     "request; docs/realtime.md)")
@@ -168,8 +175,12 @@ def main():
             raise SystemExit(f"--variants: {v!r} is not one of {', '.join(VARIANTS)}")
     if args.idle_ab and not args.realtime:
         raise SystemExit("--idle-ab needs --realtime")
+    if (args.shield or args.shield_ab) and not args.realtime:
+        raise SystemExit("--shield and --shield-ab need --realtime")
     if args.idle_ab:
         variants = [w for v in variants for w in (v, v + "/idle")]
+    if args.shield_ab:
+        variants = [w for v in variants for w in (v, v + "/shield")]
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         raise SystemExit("no chromium on PATH (apt-get install chromium)")
@@ -184,8 +195,13 @@ def main():
     cpus = sorted(os.sched_getaffinity(0))
     idle_cfg = Path(cwd) / "idle.toml"
     idle_cfg.write_text(f"[loop]\npace = true\ncpu = {cpus[-1]}\npriority = 50\nlock_memory = true\n"
-                        f"spin_us = 600\n")
+                        f"spin_us = 600\n" + ("shield = true\n" if args.shield else ""))
     idle_base = [str(idle_cfg), *base[1:]]
+    shield_cfg = Path(cwd) / "shield.toml"
+    shield_cfg.write_text("[loop]\nshield = true\n")
+    shield_base = [str(shield_cfg), *base]
+    if args.shield:
+        base = shield_base
     rows = {v: [] for v in variants}
     everywhere = os.sched_getaffinity(0)
     if args.browser_cpus:            # the browser (and playwright's driver) inherit this; the runs do not
@@ -199,7 +215,8 @@ def main():
         for i in range(args.repeat):
             for v in variants:
                 idle = v.endswith("/idle")
-                r = one(v.split("/")[0], idle_base if idle else base, cwd, browser,
+                r = one(v.split("/")[0], idle_base if idle else shield_base if v.endswith("/shield") else base, cwd,
+                        browser,
                         shot if v == "browser" else None, args.duration)
                 if v == "browser" and shot:
                     shot = None
@@ -228,7 +245,7 @@ def main():
             line += (f"   page {m['updates_hz']:.1f} Hz, sample->screen p50 {m['latency_ms_p50']:.0f} ms, p99 "
                      f"{m['latency_ms_p99']:.0f} ms, max {m['latency_ms_max']:.0f} ms")
         print(line)
-    for sfx in ("", "/idle"):
+    for sfx in ("", "/idle", "/shield"):
         b_, c_, p_ = "browser" + sfx, "console" + sfx, "plain" + sfx
         if b_ not in med or (c_ not in med and p_ not in med):
             continue

@@ -390,3 +390,99 @@ def test_realtime_settings_the_system_refuses_are_printed_as_notes(tmp_path, mon
     assert "marths: note: loop.cpu_latency_us = 0: the CPU latency request was refused" in out.err
     notes = json.loads(out.out)["timing"]["notes"]
     assert [n for n in notes if n.startswith("loop.cpu_latency_us = 0: ")]
+
+
+def _sleeper():
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    os.sched_setaffinity(p.pid, os.sched_getaffinity(0))
+    return p
+
+
+def test_a_shielded_run_keeps_the_other_processes_off_its_cpu_and_puts_them_back(tmp_path):
+    cpus = set(os.sched_getaffinity(0))
+    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
+    loop_cpu = max(cpus)                         # --realtime pins the loop to the last CPU
+    other = _sleeper()
+    try:
+        seen = []
+        blocks = marths.build(overrides=base(tmp_path, record={"duration": 0.2},
+                                             loop={"realtime": True, "shield": True},
+                                             interlocks={"deadline": "continue"}))
+
+        def look():
+            if len(seen) < 50:
+                seen.append(set(os.sched_getaffinity(other.pid)))
+
+        res = marths.run(blocks=blocks.replace(compensator=Probe(blocks.compensator, look)), write=False)
+        assert not res.aborted
+        assert seen[0] == cpus                   # the warm-up, before the run
+        assert seen[-1] == cpus - {loop_cpu}     # during the run: everywhere but the loop's CPU
+        assert set(os.sched_getaffinity(other.pid)) == cpus     # put back after it
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_a_thread_that_changes_its_cpus_during_a_shielded_run_keeps_its_choice():
+    cpus = set(os.sched_getaffinity(0))
+    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
+    loop_cpu = max(cpus)
+    mine, keep = _sleeper(), _sleeper()
+    shield = {}
+    try:
+        shield, refused = exe.shield_cpus({loop_cpu})
+        assert mine.pid in shield["moved"] and keep.pid in shield["moved"] and refused == 0   # root here and in CI
+        assert set(os.sched_getaffinity(keep.pid)) == cpus - {loop_cpu}
+        os.sched_setaffinity(keep.pid, {loop_cpu})     # its own choice meanwhile
+        exe.unshield_cpus(shield)
+        assert set(os.sched_getaffinity(mine.pid)) == cpus
+        assert set(os.sched_getaffinity(keep.pid)) == {loop_cpu}
+    finally:
+        exe.unshield_cpus(shield)                     # whatever failed, the machine gets its CPUs back
+        for p in (mine, keep):
+            p.kill()
+            p.wait()
+
+
+def test_what_a_shielded_process_starts_during_the_run_gets_its_cpus_back_too():
+    cpus = set(os.sched_getaffinity(0))
+    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
+    loop_cpu = max(cpus)
+    # a shell that starts a child after a signal: the child inherits the shell's CPUs of that moment
+    parent = subprocess.Popen(["sh", "-c", "trap 'sleep 60 & echo $!; wait' USR1; while :; do sleep 0.05; done"],
+                              stdout=subprocess.PIPE, text=True)
+    os.sched_setaffinity(parent.pid, cpus)
+    shield = {}
+    try:
+        time.sleep(0.2)
+        shield, _ = exe.shield_cpus({loop_cpu})
+        assert set(os.sched_getaffinity(parent.pid)) == cpus - {loop_cpu}
+        parent.send_signal(signal.SIGUSR1)
+        child = int(parent.stdout.readline())
+        assert set(os.sched_getaffinity(child)) == cpus - {loop_cpu}     # inherited
+        exe.unshield_cpus(shield)
+        assert set(os.sched_getaffinity(parent.pid)) == cpus
+        assert set(os.sched_getaffinity(child)) == cpus
+        os.kill(child, signal.SIGKILL)
+    finally:
+        exe.unshield_cpus(shield)
+        parent.kill()
+        parent.wait()
+
+
+def test_a_shield_without_a_cpu_of_its_own_is_one_line(tmp_path):
+    with pytest.raises(marths.ConfigError, match=r"^loop.shield = true needs a CPU of the loop's own to shield: set "
+                       r"loop.cpu or loop.realtime = true$"):
+        marths.run(overrides=base(tmp_path, record={"duration": 0.2}, loop={"shield": True, "pace": True}),
+                   write=False)
+
+
+def test_marths_run_shield_without_realtime_is_one_line_and_exit_1(tmp_path, capsys):
+    from marths.cli import main
+
+    rc = main(["run", "--shield", "--duration", "0.2", "--no-figures", "--output", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert err.strip().splitlines()[-1] == ("marths: error: loop.shield = true needs a CPU of the loop's own to shield: "
+                                            "set loop.cpu or loop.realtime = true")
+    assert "Traceback" not in err

@@ -163,6 +163,8 @@ def _overrides(args) -> dict:
     if getattr(args, "realtime", False):
         put("loop", "pace", True)
         put("loop", "realtime", True)
+    if getattr(args, "shield", False):
+        put("loop", "shield", True)
     put("plant", "model", getattr(args, "plant", None))
     put("specimen", "model", getattr(args, "specimen", None))
     put("structure", "integrator", getattr(args, "integrator", None))
@@ -1131,6 +1133,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "deadline, re-based after a miss)")
     r.add_argument("--realtime", action="store_true", help="--pace with the real-time settings the system permits "
                    "(SCHED_FIFO, locked memory, a CPU of its own, the CPUs kept out of idle states; docs/realtime.md)")
+    r.add_argument("--shield", action="store_true", help="with --realtime: move every other process off the loop's "
+                   "CPU while the run lasts, put back after (a machine without an isolated core; docs/realtime.md)")
     r.add_argument("--live", action="store_true", help="serve the operator's console of the run (docs/console.md): "
                    "prints its URL with its token on stderr, paces the loop and waits for the operator's arm and "
                    "start on the page")

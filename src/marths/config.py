@@ -106,6 +106,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "(PM QoS, /dev/cpu_dma_latency, held for the run only; refused with a line when not "
                               "permitted): 0 keeps them out of idle states; realtime: 0 where permitted", 0.0, 1e6,
                               optional=True),
+        "shield": Key("bool", False, "move every other process's threads off the loop's CPU while the run lasts "
+                      "(as tuna --isolate does; put back after; needs root for other users' processes): a machine "
+                      "without an isolated core, a browser on it"),
         "spin_us": Key("float", None, "busy-wait this last part of every paced step, us (default 300; realtime: 60 % "
                        "of the period, which keeps the core awake and the step's compute time low)", 0.0, 1e6,
                        optional=True),

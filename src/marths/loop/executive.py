@@ -26,6 +26,7 @@ States::
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import signal
@@ -416,8 +417,9 @@ def realtime_snapshot() -> dict:
 
 
 def restore_realtime(snap: dict, locked: bool = False) -> None:
-    """Undo :func:`apply_realtime`: the CPUs and scheduling of ``snap``, the CPU latency request dropped, and the
-    memory unlocked if it was locked."""
+    """Undo :func:`apply_realtime`: the other processes' threads back on the loop's CPU, the CPUs and scheduling of
+    ``snap``, the CPU latency request dropped, and the memory unlocked if it was locked."""
+    unshield_cpus(snap.pop("shield", {}))
     fd = snap.pop("cpu_latency_fd", None)
     if fd is not None:
         try:
@@ -445,9 +447,114 @@ def restore_realtime(snap: dict, locked: bool = False) -> None:
 
 
 CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+PROC = "/proc"
 
 
-def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=None, strict=True,
+def _stat(tid: int):
+    """(parent pid, start time in clock ticks since boot) of a task, from /proc/TID/stat (fields 4 and 22); a task
+    id is reused only by another task, with another start time. None when it is gone."""
+    try:
+        with open(f"{PROC}/{tid}/stat") as fh:
+            st = fh.read()
+        f = st[st.rindex(")") + 2:].split()
+        return int(f[1]), int(f[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _tasks():
+    """Every (process id, thread id) of the machine that can be read."""
+    try:
+        pids = [int(d) for d in os.listdir(PROC) if d.isdigit()]
+    except OSError:
+        return
+    for pid in pids:
+        try:
+            tids = [int(t) for t in os.listdir(f"{PROC}/{pid}/task")]
+        except OSError:
+            continue
+        for tid in tids:
+            yield pid, tid
+
+
+def _now_ticks() -> int:
+    return int(time.clock_gettime(time.CLOCK_BOOTTIME) * os.sysconf("SC_CLK_TCK"))
+
+
+def shield_cpus(cpus) -> tuple[dict, int]:
+    """Move every thread of every other process off ``cpus`` (the loop's), as ``tuna --isolate`` does on a machine
+    without an isolated core: what the loop's sleep leaves of its CPU then stays idle instead of running another
+    program on its caches. A thread allowed on ``cpus`` only (a per-CPU kernel thread, another pinned loop) is left
+    alone, and so is this process. Returns (what :func:`unshield_cpus` needs to put them back, threads not
+    permitted)."""
+    cpus = set(cpus)
+    me = os.getpid()
+    moved, refused = {}, 0
+    since = _now_ticks()
+    for pid, tid in _tasks():
+        if pid == me:
+            continue
+        try:
+            old = set(os.sched_getaffinity(tid))
+        except OSError:
+            continue
+        rest = old - cpus
+        if not (old & cpus) or not rest:
+            continue
+        st = _stat(tid)
+        try:
+            os.sched_setaffinity(tid, rest)
+        except OSError as exc:
+            refused += exc.errno == errno.EPERM     # another user's (not a thread the kernel binds: EINVAL)
+            continue
+        if st is not None:
+            moved[tid] = (st[1], old, rest)
+    return {"since": since, "moved": moved}, refused
+
+
+def unshield_cpus(shield: dict) -> int:
+    """Undo :func:`shield_cpus`: each moved thread that still exists (the same start time) and still has the CPUs it
+    was given gets its own back (one that changed them meanwhile keeps its choice); so do the threads and children
+    that moved ones started meanwhile (they inherited the CPUs they were given). Returns the threads restored."""
+    moved = shield.get("moved", {})
+    if not moved:
+        return 0
+    back = {}                                   # tid -> (CPUs given, CPUs to put back)
+    n = 0
+    for tid, (start, old, rest) in moved.items():
+        st = _stat(tid)
+        if st is None or st[1] != start:
+            continue
+        back[tid] = (rest, old)
+        try:
+            if set(os.sched_getaffinity(tid)) == rest:
+                os.sched_setaffinity(tid, old)
+                n += 1
+        except OSError:
+            continue
+    since = shield.get("since", 0)
+    young = []
+    for pid, tid in _tasks():
+        if tid in moved:
+            continue
+        st = _stat(tid)
+        if st is not None and st[1] >= since:
+            young.append((st[1], pid, tid, st[0]))
+    for _, pid, tid, ppid in sorted(young):     # parents before children
+        src = back.get(pid if pid != tid else ppid) or back.get(ppid)
+        if src is None:
+            continue
+        back[tid] = src
+        try:
+            if set(os.sched_getaffinity(tid)) == src[0]:
+                os.sched_setaffinity(tid, src[1])
+                n += 1
+        except OSError:
+            continue
+    return n
+
+
+def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=None, shield=False, strict=True,
                    snap: dict | None = None) -> list[str]:
     """CPU affinity, SCHED_FIFO, locked memory and a CPU latency request for the loop's process. With ``strict`` a
     request that the system refuses is a :class:`ConfigError` naming the key; otherwise it is returned as a note.
@@ -457,7 +564,10 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=No
     QoS interface (the number written to ``/dev/cpu_dma_latency``, held while the file stays open, as cyclictest
     does): 0 keeps every CPU out of its idle states, so the loop's sleep ends on a core that stayed awake, its caches
     warm, instead of one that halted (on a VM: that went back to the hypervisor). The open file is kept in ``snap``
-    (``cpu_latency_fd``), which :func:`restore_realtime` closes; without ``snap`` the request is not made."""
+    (``cpu_latency_fd``), which :func:`restore_realtime` closes; without ``snap`` the request is not made.
+
+    ``shield``: the other processes' threads leave the loop's CPU while the run lasts (:func:`shield_cpus`; kept in
+    ``snap``, put back by :func:`restore_realtime`); with ``cpu`` unset, the CPUs this process may use."""
     notes = []
 
     def refuse(key, value, why):
@@ -501,6 +611,17 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=No
         except OSError as exc:
             refuse("cpu_latency_us", f"{cpu_latency_us:g}", f"the CPU latency request was refused ({exc}): it needs "
                    f"write access to {CPU_LATENCY_DEVICE} (root)")
+    if shield and snap is not None and hasattr(os, "sched_getaffinity"):
+        mine = set(os.sched_getaffinity(0))
+        shield_, refused = shield_cpus(mine)
+        snap["shield"] = shield_
+        moved = shield_["moved"]
+        if refused and not moved:
+            refuse("shield", "true", f"no other process's thread could be moved off CPU {sorted(mine)} ({refused} "
+                   "refused): it needs root or CAP_SYS_NICE")
+        elif refused:
+            notes.append(f"loop.shield = true: {refused} threads of other processes could not be moved off CPU "
+                         f"{sorted(mine)} (not permitted); {len(moved)} were")
     return notes
 
 
