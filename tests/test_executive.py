@@ -392,6 +392,13 @@ def test_realtime_settings_the_system_refuses_are_printed_as_notes(tmp_path, mon
     assert [n for n in notes if n.startswith("loop.cpu_latency_us = 0: ")]
 
 
+def _cpus():
+    """This process's CPUs and the one --realtime pins the loop to (the last)."""
+    cpus = set(os.sched_getaffinity(0))
+    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
+    return cpus, max(cpus)
+
+
 def _sleeper():
     p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     os.sched_setaffinity(p.pid, os.sched_getaffinity(0))
@@ -399,9 +406,7 @@ def _sleeper():
 
 
 def test_a_shielded_run_keeps_the_other_processes_off_its_cpu_and_puts_them_back(tmp_path):
-    cpus = set(os.sched_getaffinity(0))
-    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
-    loop_cpu = max(cpus)                         # --realtime pins the loop to the last CPU
+    cpus, loop_cpu = _cpus()
     other = _sleeper()
     try:
         seen = []
@@ -424,9 +429,7 @@ def test_a_shielded_run_keeps_the_other_processes_off_its_cpu_and_puts_them_back
 
 
 def test_a_thread_that_changes_its_cpus_during_a_shielded_run_keeps_its_choice():
-    cpus = set(os.sched_getaffinity(0))
-    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
-    loop_cpu = max(cpus)
+    cpus, loop_cpu = _cpus()
     mine, keep = _sleeper(), _sleeper()
     shield = {}
     try:
@@ -445,9 +448,7 @@ def test_a_thread_that_changes_its_cpus_during_a_shielded_run_keeps_its_choice()
 
 
 def test_what_a_shielded_process_starts_during_the_run_gets_its_cpus_back_too():
-    cpus = set(os.sched_getaffinity(0))
-    assert len(cpus) >= 2, "this test needs two CPUs (CI has two)"
-    loop_cpu = max(cpus)
+    cpus, loop_cpu = _cpus()
     # a shell that starts a child after a signal: the child inherits the shell's CPUs of that moment
     parent = subprocess.Popen(["sh", "-c", "trap 'sleep 60 & echo $!; wait' USR1; while :; do sleep 0.05; done"],
                               stdout=subprocess.PIPE, text=True)
