@@ -5,14 +5,14 @@ plant, substructure) and the real-time factor, the median over ``--repeat`` runs
 prints the median cost of each block called alone, to show where the time goes.
 
     python benchmarks/bench_loop.py [--setup platform|actuators|coupler2] [--rate HZ] [--repeat 5] [--duration 30]
-                                    [--realtime [--idle-ab]] [--json out.json]
+                                    [--realtime [--idle-ab] [--spin-us 50,100,300,600]] [--json out.json]
 
 ``--realtime`` paces the loop against the wall clock with the real-time settings the system permits (SCHED_FIFO,
 locked memory, the last CPU, the CPUs kept out of idle states; notes where refused) and prints, per run, the deadline
 misses (count and longest run), the lateness and compute percentiles and the closest and widest spacing of
 consecutive plant steps. ``--idle-ab`` runs each round twice, interleaved: as ``--realtime`` does, and without the
 CPU latency request (the CPUs free to halt between steps), so what keeping them awake is worth shows on a drifting
-host.
+host. ``--spin-us`` runs each round at every ``[loop] spin_us`` given, interleaved.
 
 ``--setup platform`` (default) is the Chapter 7 test (six-actuator LBCB, ff+fb, 1 kHz); ``actuators`` is
 examples/uniaxial.toml (one actuator, LTI plant with its DAQ, PI + phase lead; the benchmark's 4096 Hz by default);
@@ -93,8 +93,14 @@ def main():
                     "settings the system permits, and print the deadline figures")
     ap.add_argument("--idle-ab", action="store_true", help="with --realtime: each round also runs without the CPU "
                     "latency request (the CPUs free to enter idle states), interleaved, and prints both")
+    ap.add_argument("--spin-us", metavar="LIST", help="with --realtime: comma-separated [loop] spin_us values, "
+                    "each round runs every one of them, interleaved (default: the configuration's, 60 %% of the "
+                    "period)")
     ap.add_argument("--json", help="write the figures to this JSON file")
     args = ap.parse_args()
+    if args.spin_us and not args.realtime:
+        raise SystemExit("--spin-us needs --realtime")
+    spins = [float(x) for x in args.spin_us.split(",")] if args.spin_us else [None]
     if args.idle_ab and not args.realtime:
         raise SystemExit("--idle-ab needs --realtime")
     over = {"record": {"duration": args.duration}}
@@ -106,13 +112,17 @@ def main():
     cfg = load_config(src, over)
     one_run(load_config(src, {**over, "record": {"duration": 0.5}, "loop": {**over.get("loop", {}), "pace": False,
                                                                              "realtime": False}}))  # warm up
-    variants = ("awake", "idle") if args.idle_ab else ("awake",)
+    ways = ("awake", "idle") if args.idle_ab else ("awake",)
+    variants = [w if sp is None else f"{w} spin {sp:g}" for sp in spins for w in ways]
+    cfgs = {sp: cfg if sp is None else load_config(src, {**over, "loop": {**over["loop"], "spin_us": sp}})
+            for sp in spins}
     runs = {v: [] for v in variants}
     for i in range(args.repeat):
         for v in variants:
-            t, b = one_run(cfg, awake=v == "awake")
+            sp = None if " spin " not in v else float(v.split(" spin ")[1])
+            t, b = one_run(cfgs[sp], awake=v.startswith("awake"))
             runs[v].append(t)
-            label = f" ({v})" if args.idle_ab else ""
+            label = f" ({v})" if len(variants) > 1 else ""
             print(f"  run {i + 1}{label}: median {t['step_us_median']:.1f} us, p99 {t['step_us_p99']:.1f} us, "
                   f"real-time factor {t['realtime_factor']:.1f}")
             if args.realtime:
@@ -131,15 +141,16 @@ def main():
     for v in variants:
         med[v] = {k: statistics.median(r[k] for r in runs[v]) for k in keys}
         med[v]["aborted_runs"] = sum(bool(r["aborted"]) for r in runs[v])
-    res = med["awake"]
+    res = med[variants[0]]
     dt = cfg["loop"]["dt"]
     period_us = 1e6 * dt
     print(f"whole loop, {args.setup} setup ({cfg['plant']['model']} plant, {cfg['compensation']['mode']} "
           f"compensation), {args.duration:g} s of El Centro 10 %, {1 / dt:g} Hz, median of {args.repeat} runs:")
     for v in variants:
         r = med[v]
-        if args.idle_ab:
-            print(f" {'CPUs kept awake (the default)' if v == 'awake' else 'CPUs free to idle'}:")
+        if len(variants) > 1:
+            print(f" {'CPUs kept awake' if v.startswith('awake') else 'CPUs free to idle'}"
+                  + (f", spin_us {v.split(' spin ')[1]}" if " spin " in v else " (the default)") + ":")
         print(f"  step median {r['step_us_median']:.1f} us   p99 {r['step_us_p99']:.1f} us   "
               f"real-time factor {r['realtime_factor']:.1f}   (period {period_us:.1f} us)")
         if args.realtime:
@@ -155,7 +166,8 @@ def main():
         with open(args.json, "w") as fh:
             json.dump({"benchmark": "bench_loop", "setup": args.setup, "rate_hz": 1 / dt,
                        "duration_s": args.duration, "repeat": args.repeat, **res, "blocks_us": blocks,
-                       "runs": runs["awake"], **({"idle": {**med["idle"], "runs": runs["idle"]}} if args.idle_ab else {}),
+                       "runs": runs[variants[0]],
+                       "variants": {v: {**med[v], "runs": runs[v]} for v in variants},
                        "python": _platform.python_version(), "machine": _platform.machine(),
                        "cpus": os.cpu_count()}, fh, indent=1)
 
