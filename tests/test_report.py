@@ -264,3 +264,22 @@ def test_bad_input_is_one_line_naming_the_file_and_exit_1(runs, sysid_file, tmp_
     if what == "sysid":
         assert "sysid" in err and "not a run record" in err
     assert sorted(p.name for p in runs["ok"].parent.iterdir()) == before      # nothing written
+
+
+def test_a_realtime_run_reports_the_settings_it_asked_and_those_the_system_refused(tmp_path, monkeypatch):
+    from marths.loop import executive as exe
+
+    monkeypatch.setattr(exe, "CPU_LATENCY_DEVICE", str(tmp_path / "absent" / "cpu_dma_latency"))
+    r = marths.run(overrides={"record": {"duration": 0.3}, "loop": {"pace": True, "realtime": True},
+                              "interlocks": {"deadline": "continue"},
+                              "output": {"dir": str(tmp_path / "rt"), "figures": False}})
+    refused = read_run(r.output)["info"]["timing"]["notes"]     # what the record says, written by the loop
+    assert any(n.startswith("loop.cpu_latency_us = 0: the CPU latency request was refused") for n in refused)
+    code, out, err = report(r.output, "--json", "-q", "--no-figures")
+    assert code == 0, err
+    page = Path(json.loads(out)["reports"][0]["html"]).read_text(encoding="utf-8")
+    listed = [html.unescape(x) for x in re.findall(r"<li>([^<]*)</li>", page.split('<ul class="refused">')[1]
+                                                    .split("</ul>")[0])]
+    assert listed == refused
+    assert cells(page)["loop.realtime"].startswith("realtime: SCHED_FIFO 50, locked memory, the last CPU, the CPUs "
+                                                   "kept out of idle states")

@@ -19,7 +19,8 @@ What the page holds, in order (every number read from the record, every quantity
   DOF of the setup (the held ones show the cross-talk); the flow demand against the pump and the valves
   (:func:`marths.report.capacity.plot_capacity`) for a run on the physical plant;
 * **6 Timing**: step compute time (median, p99, p99.9, max), real-time factor, deadline misses, lateness and jitter
-  of a paced run, and the figure of the per-step compute time and lateness (channel ``step_timing``);
+  of a paced run, the real-time settings it asked for and those the system refused, and the figure of the per-step
+  compute time and lateness (channel ``step_timing``);
 * **7 Executive**: the final state, the interlock that ended or held the run, the interlock events and the state
   trail (every transition with its step, time and reason);
 * **Appendix A**: every configuration key with its value and meaning.
@@ -729,10 +730,37 @@ def _section_timing(cfg: dict, info: dict, figs: _Figures) -> str:
             if not paced and key in ("deadline_misses", "longest_miss_run") or not paced and key.startswith("lateness"):
                 continue
             rows.append((label, _td(t[key], f"timing.{key}"), unit))
+    if paced:
+        rows.append(("real-time settings asked", f'<td data-key="loop.realtime">{_e(_realtime_asked(cfg))}</td>', ""))
     note = ("paced against the wall clock: each step starts at its deadline, a late one re-bases the deadlines "
             "(docs/realtime.md)" if paced else "free-running (not paced): the loop ran as fast as it could, so "
             "deadlines do not apply; the compute time against the period says whether it could run in real time")
-    return _kv(rows) + f'<p class="note">{_e(note)}</p>' + (f'<div class="figs">{fig}</div>' if fig else "")
+    refused = "".join(f"<li>{_e(n)}</li>" for n in t.get("notes") or [])
+    refused = (f'<p class="note">Refused by the system (the run went on without them):</p>'
+               f'<ul class="refused">{refused}</ul>' if refused else "")
+    return (_kv(rows) + f'<p class="note">{_e(note)}</p>' + refused
+            + (f'<div class="figs">{fig}</div>' if fig else ""))
+
+
+def _realtime_asked(cfg: dict) -> str:
+    """What the run's ``[loop]`` asked of the system, in words (``realtime_request``'s rules)."""
+    lp = cfg.get("loop") or {}
+    explicit = [f"{k} = {lp[k]}" for k in ("cpu", "priority", "cpu_latency_us") if lp.get(k) is not None]
+    if lp.get("lock_memory"):
+        explicit.append("lock_memory = true")
+    if explicit:
+        out = ", ".join(explicit)
+    elif lp.get("realtime"):
+        out = ("realtime: SCHED_FIFO 50, locked memory, the last CPU, the CPUs kept out of idle states, where "
+               "permitted")
+    else:
+        out = "none (paced only)"
+    spin = lp.get("spin_us")
+    if spin is not None:
+        out += f"; spin_us = {spin:g}"
+    if lp.get("shield"):
+        out += "; shield: the other processes off the loop's CPU"
+    return out
 
 
 def _section_executive(info: dict) -> str:
