@@ -269,11 +269,15 @@ class Handler(BaseHTTPRequestHandler):
         return role_of(token, self.server.tokens)
 
     # ------------------------------------------------------------------------------------------------ GET
-    def do_GET(self):  # noqa: N802 (http.server's name)
+    def _answer(self, handler) -> None:
+        """Run ``handler``; a client gone mid-answer closes the connection, nothing else."""
         try:
-            self._get()
+            handler()
         except (BrokenPipeError, ConnectionResetError, socket.timeout):
             self.close_connection = True
+
+    def do_GET(self):  # noqa: N802 (http.server's name)
+        self._answer(self._get)
 
     def _get(self):
         url = urlsplit(self.path)
@@ -370,10 +374,7 @@ class Handler(BaseHTTPRequestHandler):
 
     # ----------------------------------------------------------------------------------------------- POST
     def do_POST(self):  # noqa: N802
-        try:
-            self._post()
-        except (BrokenPipeError, ConnectionResetError, socket.timeout):
-            self.close_connection = True
+        self._answer(self._post)
 
     def _post(self):
         url = urlsplit(self.path)

@@ -541,7 +541,7 @@ def unshield_cpus(shield: dict) -> int:
         if st is not None and st[1] >= since:
             young.append((st[1], pid, tid, st[0]))
     for _, pid, tid, ppid in sorted(young):     # parents before children
-        src = back.get(pid if pid != tid else ppid) or back.get(ppid)
+        src = back.get(pid) if pid != tid else back.get(ppid)   # a new thread: its process's; a new process: its parent's
         if src is None:
             continue
         back[tid] = src

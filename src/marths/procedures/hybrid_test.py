@@ -254,20 +254,20 @@ def realtime_request(cfg: dict) -> dict | None:
         explicit["lock_memory"] = True
     if lp["cpu_latency_us"] is not None:
         explicit["cpu_latency_us"] = float(lp["cpu_latency_us"])
-    spin = {"spin_us": float(lp["spin_us"])} if lp["spin_us"] is not None else {}
+    extra = {"spin_us": float(lp["spin_us"])} if lp["spin_us"] is not None else {}   # with either kind of request
     if lp["shield"]:
         if lp["cpu"] is None and not lp["realtime"]:
             raise ConfigError("loop.shield = true needs a CPU of the loop's own to shield: set loop.cpu or "
                               "loop.realtime = true")
-        spin["shield"] = True          # with the other settings, explicit or --realtime's
+        extra["shield"] = True
     if explicit:
-        return {**explicit, **spin, "strict": True}
+        return {**explicit, **extra, "strict": True}
     if lp["realtime"]:
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True,
                 "cpu_latency_us": 0.0, "strict": False,
-                **spin, "spin_us": spin.get("spin_us", 0.6e6 * lp["dt"])}
-    return spin or None
+                **extra, "spin_us": extra.get("spin_us", 0.6e6 * lp["dt"])}
+    return extra or None
 
 
 def run(config=None, overrides: dict | None = None, progress=None, write: bool = True, *, blocks: Blocks | None = None,
