@@ -215,13 +215,13 @@ def test_perturbation_delay_and_pole_scaling_closed_forms():
 # --------------------------------------------------------------------------------------------- Chapter 7 plant
 @pytest.fixture(scope="module")
 def chapter7():
-    from marths import builtins
+    from marths.plant.design_model import design_model
     from marths.control import design
     from marths.procedures import hybrid_test
 
     b = hybrid_test.build(None)
     dt = b.config["loop"]["dt"]
-    P = design.setup_plant(b.setup, builtins.design_model(b.plant), dt)
+    P = design.setup_plant(b.setup, design_model(b.plant), dt)
     return b, P, robust.hinf_mixed_sensitivity(P, dofs=b.setup.dofs)
 
 

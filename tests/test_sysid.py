@@ -25,7 +25,7 @@ from marths.plant import load_actuator_models
 from marths.platform import load_preset
 from marths.procedures import identification as ident
 from marths.procedures.design import design_from_sysid
-from marths.builtins import build_plant
+from marths.plant.lbcb import build_plant
 from marths.store.controller import load_controller
 from marths.store.sysid import read_sysid
 

@@ -13,10 +13,10 @@ The main job from Python::
 The contracts of the blocks are in :mod:`marths.blocks` (docs/blocks.md).
 """
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402
 
 from .blocks import Compensator, Monitor, Plant, Setup, Signals, Substructure  # noqa: E402
-from .config import Key  # noqa: E402
+from .keys import Key  # noqa: E402
 from .errors import ConfigError, DesignError, InterlockError, MarthsError, RecordError  # noqa: E402
 from .registry import (BuildContext, register_compensator, register_integrator, register_plant,  # noqa: E402
                        register_setup, register_substructure)

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
+from ._version import __version__
 from .errors import MarthsError
 
 THESIS_TABLE_7_3 = {"none": (27.18, 1.94), "ff": (5.28, 0.41), "ff+fb": (5.31, 0.41)}  # El Centro 10 %, Table 7.3

@@ -34,7 +34,9 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from . import keys as _keys
 from .errors import ConfigError
+from .keys import Key
 
 KINDS = ("setup", "plant", "substructure", "compensator", "integrator")
 #: the configuration section whose selector key picks each kind, and that key
@@ -92,10 +94,8 @@ def register(kind: str, name: str, factory: Callable, *, keys: dict | None = Non
     table = _REGISTRY[kind]
     if name in table and not replace and table[name].factory is not factory:
         raise ConfigError(f"{kind} '{name}' is already registered (by {table[name].origin}); pass replace=True")
-    from .config import Key  # noqa: F401  (keys are config.Key objects)
-
     for k, v in (keys or {}).items():
-        if type(v).__name__ != "Key":
+        if not isinstance(v, Key):
             raise ConfigError(f"{kind} '{name}': option '{k}' must be a marths.Key")
     entry = Entry(kind, name, factory, dict(keys or {}), doc, _origin(factory))
     table[name] = entry
@@ -195,3 +195,6 @@ def get(kind: str, name: str) -> Entry:
 def entries(kind: str) -> list[Entry]:
     _ensure()
     return list(_REGISTRY[kind].values())
+
+
+_keys.use_registry(names)

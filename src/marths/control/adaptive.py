@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from ..blocks import Signals
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError
 from .compensators import backward_derivatives
 from .delay import _where

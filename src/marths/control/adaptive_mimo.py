@@ -44,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError
 from .compensators import _compensator_dofs, push_derivatives
 
@@ -393,7 +393,7 @@ class AdaptiveFeedforward:
 def adaptive_ff_factory(options: dict, ctx):
     """Registry factory: the model-based feedforward of the plant model (the bare rig's, for the LBCB: its
     identified transfer functions) as the initial design, adapted online."""
-    from ..builtins import design_model
+    from ..plant.design_model import design_model
     from .model_based import model_based_compensator
 
     opts = check_options(ADAPTIVE_FF_KEYS, dict(options or {}), "compensation.adaptive-ff")

@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from ..blocks import Signals
-from ..config import Key, check_options, check_value
+from ..keys import Key, check_options, check_value
 from ..errors import ConfigError
 
 #: largest delay (s) any option takes

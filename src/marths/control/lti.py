@@ -47,7 +47,7 @@ from numba import njit
 from scipy import signal
 
 from ..blocks import Signals
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError
 
 METHODS = ("tustin", "zoh", "matched")

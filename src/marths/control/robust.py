@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg
 
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError, DesignError
 from ..lti import StateSpace
 from .design import _ROT, LQGParameters, condensation_matrix
@@ -778,7 +778,7 @@ HINF_KEYS = {
 def ff_hinf_factory(options: dict, ctx):
     """Registry factory ``ff+hinf``: the feedforward of the plant model (as ``ff``) plus the H-infinity
     mixed-sensitivity feedback designed on the same model in the setup's DOFs."""
-    from ..builtins import design_model
+    from ..plant.design_model import design_model
     from . import design as _design
     from .model_based import model_based_compensator
 

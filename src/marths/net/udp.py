@@ -41,7 +41,7 @@ import time
 import numpy as np
 
 from ..blocks import Monitor, Signals
-from ..config import Key
+from ..keys import Key
 from ..errors import ConfigError, MarthsError
 
 VERSION = 1
@@ -916,7 +916,7 @@ class NetworkPlant:
                                   "design on: set [plant.network] design = '<registered plant>', or use "
                                   "compensation.mode = 'none', 'lti' or a controller file")
             self._design = self._design_source(self.plant_name)
-        from ..builtins import design_model
+        from ..plant.design_model import design_model
 
         return design_model(self._design)
 
@@ -947,7 +947,7 @@ class NetworkPlant:
 
 def with_target(cfg: dict, target: str) -> dict:
     """The configuration with ``[plant.network] target`` set (``--target``), its other network keys kept."""
-    from ..config import check_options
+    from ..keys import check_options
 
     parse_target(target, "--target")
     table = dict(cfg["plant"].get("network") or {})

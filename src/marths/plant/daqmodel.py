@@ -50,11 +50,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError, InterlockError
 from .wrapper import PlantWrapper
 
-__all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "daq_from_options", "GROUPS"]
+__all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "daq_from_options", "daq_enabled", "GROUPS"]
 
 _CHUNK = 4096
 #: reading groups: (attribute of the plant, declaration attribute, option prefix, words)
@@ -497,3 +497,12 @@ def daq_from_options(inner, options: dict, seed: int = 0) -> DAQPlant:
         groups[attr] = Channels(**kw)
     s = opts["seed"] if opts["seed"] is not None else seed
     return DAQPlant(inner, seed=s, where="daq.", **groups)
+
+
+def daq_enabled(cfg: dict) -> bool:
+    """Whether a run of the configuration ``cfg`` wraps its plant in the DAQ model of its [daq] table: ``enabled``
+    when set, else whether any other [daq] key differs from its default."""
+    d = cfg["daq"]
+    if d.get("enabled") is not None:
+        return bool(d["enabled"])
+    return any(v != DAQ_KEYS[k].default for k, v in d.items() if k in DAQ_KEYS)

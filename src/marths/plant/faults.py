@@ -62,7 +62,7 @@ import numpy as np
 from numba import njit
 
 from ..blocks import Monitor, Signals
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError
 from .wrapper import PlantWrapper
 

@@ -56,7 +56,7 @@ from numba import njit
 from scipy import linalg, signal
 
 from ..blocks import Monitor, Signals
-from ..config import Key, check_options
+from ..keys import Key, check_options
 from ..errors import ConfigError
 from ..lti import scaled_realization
 from ..substructure import laws as _laws

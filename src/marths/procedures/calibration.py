@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..control.compensators import NoCompensation
 from ..errors import InterlockError
 from ..loop import HybridLoop

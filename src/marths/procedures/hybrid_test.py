@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, registry
+from .. import registry
+from .._version import __version__
 from ..blocks import describe
 from ..config import daq_enabled, load_config, options
 from ..errors import ConfigError

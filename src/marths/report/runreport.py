@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import ConfigError, MarthsError
 from ..store.inspect import _get
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import copy
 import math
 
-from ..config import Key
+from ..keys import Key
 from ..errors import ConfigError
 from .actuators import ActuatorSetup
 from .common import DEFAULT_STROKE_MM

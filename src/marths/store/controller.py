@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .common import FORMAT_VERSION, KIND_CONTROLLER, dataset, jsonable, open_h5
 
 if TYPE_CHECKING:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..lti import StateSpace
 from ..sysid import fitting, spectra
 from .common import FORMAT_VERSION, KIND_SYSID, dataset, jsonable, open_h5

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ...blocks import Monitor, Signals
-from ...config import INF, Key, check_options
+from ...keys import INF, Key, check_options
 from ...errors import ConfigError, InterlockError
 
 __all__ = ["ChannelCal", "CalibrationMap", "VisaDAQPlant", "VISA_DAQ_KEYS", "visa_daq_factory", "load_calibration",
@@ -616,7 +616,7 @@ def _open(opts: dict, where: str):
 
 def visa_daq_factory(options: dict, ctx) -> VisaDAQPlant:
     """Registry factory: the [plant.visa-daq] table -> :class:`VisaDAQPlant` for the setup of ``ctx``."""
-    from ...config import daq_enabled
+    from ..daqmodel import daq_enabled
 
     where = "plant.visa-daq"
     opts = check_options(VISA_DAQ_KEYS, options, where)
