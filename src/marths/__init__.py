@@ -31,17 +31,21 @@ def run(config=None, overrides=None, progress=None, write=True, **blocks):
 
 
 def build(config=None, overrides=None, **blocks):
-    """Build the blocks of a test without running it; see :func:`marths.procedures.hybrid_test.build`."""
-    from .procedures.hybrid_test import build as _build
+    """Build the blocks of a test without running it; see :func:`marths.assembly.build.build`."""
+    from .assembly.build import build as _build
 
     return _build(config, overrides, **blocks)
 
 
 def __getattr__(name):
-    if name in ("Blocks", "RunResult"):
-        from .procedures import hybrid_test
+    if name == "Blocks":
+        from .assembly.build import Blocks
 
-        return getattr(hybrid_test, name)
+        return Blocks
+    if name == "RunResult":
+        from .procedures.hybrid_test import RunResult
+
+        return RunResult
     if name == "HybridLoop":
         from .loop import HybridLoop
 

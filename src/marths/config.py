@@ -15,8 +15,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import keys as _keys
+from . import registry
+from .assembly.builtins import ensure_registered
 from .errors import ConfigError
 from .plant.daqmodel import daq_enabled  # noqa: F401  (marths.config.daq_enabled)
+from .setup.build import PLATFORM_SECTION
 from .keys import (ACTION_CHOICES, INF, NOTES, Key, _in_range, _number, _positive_numbers,  # noqa: F401
                    check_options, check_value)
 
@@ -203,17 +206,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "k_ry_ry": Key("float", 75540.0, "rotational stiffness K_theta_theta, kN mm/rad (7.4)", 0.0, INF,
                        lo_open=True),
     },
-    "platform": {
-        "preset": Key("str", "small-lbcb", "platform geometry preset (old spellings small_lbcb, full_scale_lbcb are "
-                      "accepted)", choices=("small-lbcb", "full-scale-lbcb", "hexapod")),
-        "geometry": Key("str", None, "TOML file with a lab's own platform geometry (replaces the preset)",
-                        optional=True, path=True),
-        "calibration": Key("str", None, "calibration file written by 'marths calibrate' (command and sensor "
-                           "corrections, Section 4.4)", optional=True, path=True),
-        "velocity_limit": Key("bool", False, "rate-limit stroke commands to the actuators' velocity capacity (4.12)"),
-        "jacobian": Key("str", "incremental", "LFKT Jacobian: at the last measured pose or constant at home (4.9)",
-                        choices=("incremental", "constant")),
-    },
+    "platform": PLATFORM_SECTION,
     "plant": {
         "model": Key("str", "identified", "virtual LBCB: the identified actuator transfer functions (5.115)-(5.120), "
                      "the physics-based plant (servo-valves, oil, rigid platform, hydraulic supply; docs/plant.md), an "
@@ -377,8 +370,6 @@ BLOCK_SECTIONS = {"setup": "setup", "plant": "plant", "structure": "substructure
 
 def _option_table(section: str, name: str, value: Any, where: str):
     """[section.name] where name is a registered block of the section's kind: validated with that block's keys."""
-    from . import registry
-
     kind = BLOCK_SECTIONS.get(section)
     if kind is None or not isinstance(value, dict) or name not in registry.names(kind):
         return None
@@ -388,8 +379,7 @@ def _option_table(section: str, name: str, value: Any, where: str):
 
 def options(cfg: dict, section: str, name: str) -> dict:
     """The validated option table of block ``name`` in ``section`` (its defaults where the file gives none)."""
-    from . import registry
-
+    ensure_registered()
     entry = registry.get(BLOCK_SECTIONS[section], name)
     given = cfg[section].get(name)
     return check_options(entry.keys, given if isinstance(given, dict) else {}, f"{section}.{name}")
@@ -416,8 +406,6 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
                     continue
                 extra = ""
                 if sec in BLOCK_SECTIONS:
-                    from . import registry
-
                     extra = f"; option tables: {', '.join(registry.names(BLOCK_SECTIONS[sec]))}"
                 raise ConfigError(f"{where}unknown key '{sec}.{name}' (allowed in [{sec}]: {', '.join(SCHEMA[sec])}"
                                   f"{extra})")
@@ -484,8 +472,6 @@ def _key_lines(keys: dict) -> list[str]:
 def describe() -> str:
     """Every key with its default, range and meaning, as TOML comments, and every registered block with the keys of
     its option table (``marths config``)."""
-    from . import registry
-
     _ensure_sections()
     lines = ["# marths run configuration: every key, its default and allowed range", ""]
     for sec, keys in SCHEMA.items():
@@ -512,6 +498,7 @@ def describe() -> str:
 
 
 def _ensure_sections() -> None:
-    """Sections whose keys live with their blocks (imported on first use: the blocks import this module)."""
+    """The registered blocks (built-ins, then plug-ins) and the sections whose keys live with their blocks."""
+    ensure_registered()
     if "daq" not in SCHEMA:
         SCHEMA["daq"] = _daq_section()

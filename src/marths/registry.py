@@ -71,7 +71,6 @@ class BuildContext:
 
 
 _REGISTRY: dict[str, dict[str, Entry]] = {k: {} for k in KINDS}
-_BUILTINS_LOADED = False
 _PLUGINS_LOADED = False
 PLUGIN_ERRORS: list[str] = []
 
@@ -90,7 +89,6 @@ def register(kind: str, name: str, factory: Callable, *, keys: dict | None = Non
         raise ConfigError(f"{kind} name {name!r} must be a non-empty string without spaces")
     if not callable(factory):
         raise ConfigError(f"{kind} '{name}': the factory must be callable")
-    _ensure_builtins()
     table = _REGISTRY[kind]
     if name in table and not replace and table[name].factory is not factory:
         raise ConfigError(f"{kind} '{name}' is already registered (by {table[name].origin}); pass replace=True")
@@ -129,26 +127,13 @@ def register_integrator(name, factory, **kw) -> Entry:
 
 def unregister(kind: str, name: str) -> None:
     """Remove a registered block (tests, interactive sessions)."""
-    _ensure()
     _REGISTRY[kind].pop(name, None)
 
 
-def _ensure_builtins() -> None:
-    """Register marths' own blocks once, before anything else registers (a plug-in may then replace one)."""
-    global _BUILTINS_LOADED
-    if _BUILTINS_LOADED:
-        return
-    _BUILTINS_LOADED = True  # set first: the built-ins register through register(), which calls this
-    try:
-        from . import builtins  # noqa: F401  registers the built-in blocks
-    except BaseException:
-        _BUILTINS_LOADED = False
-        raise
-
-
-def _ensure() -> None:
+def load_plugins_once() -> None:
+    """Call the plug-ins' entry points the first time this is called (marths.assembly calls it after registering
+    the built-ins, so a plug-in may replace one)."""
     global _PLUGINS_LOADED
-    _ensure_builtins()
     if not _PLUGINS_LOADED:
         _PLUGINS_LOADED = True
         load_plugins()
@@ -178,13 +163,11 @@ def load_plugins() -> list[str]:
 
 def names(kind: str) -> tuple[str, ...]:
     """Registered names of ``kind``, built-ins first."""
-    _ensure()
     return tuple(_REGISTRY[kind])
 
 
 def get(kind: str, name: str) -> Entry:
     """The entry ``name`` of ``kind``; an unknown name is refused with the names that are registered."""
-    _ensure()
     table = _REGISTRY[kind]
     if name not in table:
         sec, key = SELECTORS[kind]
@@ -193,7 +176,6 @@ def get(kind: str, name: str) -> Entry:
 
 
 def entries(kind: str) -> list[Entry]:
-    _ensure()
     return list(_REGISTRY[kind].values())
 
 

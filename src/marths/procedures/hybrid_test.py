@@ -13,43 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import registry
 from .._version import __version__
+from ..assembly.build import Blocks, build, make_plant  # noqa: F401  (marths.procedures.hybrid_test.build)
 from ..blocks import describe
-from ..config import daq_enabled, load_config, options
+from ..config import load_config
 from ..errors import ConfigError
 from ..loop import HybridLoop
 from ..metrics import tracking_indices
-from ..records import prepare_components
-from ..registry import BuildContext
-
-
-@dataclass
-class Blocks:
-    """The blocks of one test, built from a configuration (or given), not yet run."""
-
-    config: dict
-    setup: object
-    plant: object
-    substructure: object
-    compensator: object
-    ground_accel: np.ndarray          # (samples, components) in the substructure's units
-    record_name: str
-    design_info: dict = field(default_factory=dict)
-
-    @property
-    def transforms(self):
-        """The setup (its name when the platform was the only setup)."""
-        return self.setup
-
-    @property
-    def platform(self):
-        """The platform geometry of a platform setup (None for other setups)."""
-        return getattr(self.setup, "platform", None)
-
-    def replace(self, **changes) -> "Blocks":
-        """A copy with some blocks replaced: ``blocks.replace(compensator=MyCompensator(blocks.setup.dofs))``."""
-        return dataclasses.replace(self, **changes)
 
 
 @dataclass
@@ -86,33 +56,6 @@ def rows_of_test(data: dict) -> dict:
     return {k: v[m] for k, v in data.items()}
 
 
-def _make(kind: str, cfg: dict, ctx: BuildContext):
-    sec, key = registry.SELECTORS[kind]
-    name = cfg[sec][key]
-    entry = registry.get(kind, name)
-    opts = options(cfg, sec, name)
-    return entry.factory(opts, ctx)
-
-
-def make_plant(cfg: dict, ctx: BuildContext):
-    """The plant of ``[plant] model`` (``ctx.setup`` built), behind the DAQ model of ``[daq]`` and the faults of
-    ``[[faults]]``. A remote plant (``remote = True``: the network plant) is not wrapped here: its DAQ model and
-    faults are applied where it runs (``marths target`` builds them with this same function)."""
-    plant = _make("plant", cfg, ctx)
-    if getattr(plant, "remote", False):
-        return plant
-    if daq_enabled(cfg):
-        from ..plant.daqmodel import daq_from_options
-
-        daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
-        plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
-    if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
-        from ..plant.faults import faults_from_config
-
-        plant = faults_from_config(cfg["faults"], plant, cfg["loop"]["dt"])
-    return plant
-
-
 def record_label(cfg: dict) -> str:
     """The record's name (components joined with '+')."""
     names = cfg["record"]["name"]
@@ -120,38 +63,6 @@ def record_label(cfg: dict) -> str:
     from ..records import resolve_builtin
 
     return "+".join(resolve_builtin(n) or Path(n).stem for n in names)
-
-
-def build(config=None, overrides: dict | None = None, *, setup=None, plant=None, substructure=None,
-          compensator=None) -> Blocks:
-    """Validate the configuration and build every block of the test; a block given as an object is used as is.
-    ``substructure`` may also be a callable ``f(ctx)`` that builds it from the setup and plant built here
-    (``ctx.setup``, ``ctx.plant``; ``marths site`` builds its remote client so)."""
-    cfg = load_config(config, overrides)
-    dt = cfg["loop"]["dt"]
-    rec = cfg["record"]
-    ag, gms = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
-    from ..substructure.hybrid import ground_signals
-
-    ground = ground_signals(ag.shape[1], rec["units"])
-    ctx = BuildContext(cfg, dt, ground=ground)
-    ctx.setup = setup if setup is not None else _make("setup", cfg, ctx)
-    ctx.plant = plant if plant is not None else make_plant(cfg, ctx)
-    plant = ctx.plant
-    if substructure is None:
-        substructure = _make("substructure", cfg, ctx)
-    elif callable(substructure) and not hasattr(substructure, "step"):   # built from the setup and plant
-        substructure = substructure(ctx)
-    ctx.substructure = substructure
-    info: dict = {}
-    mode = cfg["compensation"]["mode"]
-    if compensator is None:
-        made = _make("compensator", cfg, ctx)
-        compensator, info = made if isinstance(made, tuple) else (made, {})
-    else:  # a user object: name it by what it is, not by the configuration's mode
-        mode = getattr(compensator, "name", None) or type(compensator).__name__
-    info = {"mode": mode, **ctx.info, **info}
-    return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, "+".join(g.name for g in gms), info)
 
 
 def default_stem(cfg: dict, record_name: str, mode: str | None = None, setup_kind: str | None = None) -> str:

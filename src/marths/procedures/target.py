@@ -20,13 +20,14 @@ def build_target(cfg: dict):
     """(plant, setup) of the configuration, as ``marths run`` would build them (no substructure, no compensator)."""
     from ..registry import BuildContext
     from ..substructure.hybrid import ground_signals
-    from .hybrid_test import _make, make_plant
+    from ..assembly.build import make_plant
+    from ..assembly.builtins import make
 
     if cfg["plant"]["model"] == "network":
         raise ConfigError("plant.model = 'network': a target serves a plant of its own (identified, physical, lti or "
                           "a plug-in), not another network plant")
     ctx = BuildContext(cfg, cfg["loop"]["dt"], ground=ground_signals(1, cfg["record"]["units"]))
-    ctx.setup = _make("setup", cfg, ctx)
+    ctx.setup = make("setup", cfg, ctx)
     return make_plant(cfg, ctx), ctx.setup
 
 

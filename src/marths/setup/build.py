@@ -130,6 +130,19 @@ PLANAR3_KEYS: dict[str, Key] = _planar_keys("planar3")
 #: the platform's options are the [platform] section (see the module docstring)
 PLATFORM_KEYS: dict[str, Key] = {}
 
+#: the [platform] section: the six-DOF platform's geometry, calibration and transformations (setup.kind = "platform")
+PLATFORM_SECTION: dict[str, Key] = {
+    "preset": Key("str", "small-lbcb", "platform geometry preset (old spellings small_lbcb, full_scale_lbcb are "
+                  "accepted)", choices=("small-lbcb", "full-scale-lbcb", "hexapod")),
+    "geometry": Key("str", None, "TOML file with a lab's own platform geometry (replaces the preset)",
+                    optional=True, path=True),
+    "calibration": Key("str", None, "calibration file written by 'marths calibrate' (command and sensor "
+                       "corrections, Section 4.4)", optional=True, path=True),
+    "velocity_limit": Key("bool", False, "rate-limit stroke commands to the actuators' velocity capacity (4.12)"),
+    "jacobian": Key("str", "incremental", "LFKT Jacobian: at the last measured pose or constant at home (4.9)",
+                    choices=("incremental", "constant")),
+}
+
 
 def actuators_setup(options: dict, ctx) -> ActuatorSetup:
     """[setup.actuators] -> :class:`ActuatorSetup`."""
@@ -158,10 +171,9 @@ def planar3_setup(options: dict, ctx) -> PlanarSetup:
 def platform_setup(options: dict, ctx) -> PlatformSetup:
     """The six-DOF platform of the [platform] section (preset or geometry file, calibration, Jacobian mode,
     velocity limit) -> :class:`PlatformSetup`, as marths.procedures.hybrid_test builds its transforms."""
-    from ..config import SCHEMA
     from ..platform.geometry import load_geometry, load_preset
 
-    pc = {k: key.default for k, key in SCHEMA["platform"].items()}
+    pc = {k: key.default for k, key in PLATFORM_SECTION.items()}
     pc.update((getattr(ctx, "config", None) or {}).get("platform", {}) or {})
     platform = load_geometry(pc["geometry"]) if pc["geometry"] else load_preset(pc["preset"])
     cmd = meas = meta = None

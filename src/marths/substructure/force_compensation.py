@@ -77,9 +77,10 @@ class ForceCompensated:
         self.inner.step(ag, ag_next, g)
 
 
-def from_config(cfg: dict, inner, setup, dt: float):
+def from_config(cfg: dict, inner, setup, dt: float, k_exp=None):
     """``inner`` wrapped as ``[structure] force_correction`` / ``force_estimator`` ask (``inner`` unchanged when
-    neither does)."""
+    neither does). ``k_exp(n)``: the experimental stiffness K_E of the partition at its ``n`` interface DOFs (the
+    tangent correction's initial stiffness; zero when not given)."""
     st = cfg["structure"]
     if st["force_correction"] == "none" and st["force_estimator"] == "none":
         return inner
@@ -88,7 +89,7 @@ def from_config(cfg: dict, inner, setup, dt: float):
     dofs = setup.dofs
     correction = estimator = None
     if st["force_correction"] == "tangent":
-        correction = ForceCorrection(dofs, _initial_stiffness(cfg, inner, len(dofs)),
+        correction = ForceCorrection(dofs, _initial_stiffness(k_exp, inner, len(dofs)),
                                      forgetting=st["force_correction_forgetting"],
                                      min_increment=st["force_correction_min_increment"])
     if st["force_estimator"] == "kalman":
@@ -101,14 +102,12 @@ def from_config(cfg: dict, inner, setup, dt: float):
                             filter_hz=st["force_correction_filter_hz"] or None, dt=dt)
 
 
-def _initial_stiffness(cfg: dict, inner, n: int) -> np.ndarray:
+def _initial_stiffness(k_exp, inner, n: int) -> np.ndarray:
     """The experimental stiffness of the partition in the setup's DOFs, T^T K_E T (virtual work); zero when the
     substructure does not say how its interface maps to the setup."""
-    from ..procedures.structures import experimental_matrices
-
     T = getattr(inner, "T", None)
-    if T is None:
+    if T is None or k_exp is None:
         return np.zeros((n, n))
     T = np.asarray(T, float)
-    K_E = experimental_matrices(cfg, T.shape[0])[0]
+    K_E = k_exp(T.shape[0])
     return T.T @ K_E @ T

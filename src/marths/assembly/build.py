@@ -1,0 +1,100 @@
+"""Build a test: a validated configuration -> the blocks of the test, every one through the registry.
+
+:func:`build` (= ``marths.build``) validates the configuration and builds, in order, the setup, the plant (behind
+the DAQ model of ``[daq]`` and the faults of ``[[faults]]``), the substructure and the compensator, each by the
+factory registered under the name the configuration gives, with its validated option table and a
+:class:`~marths.registry.BuildContext` holding the blocks built before it. A block given as an object is used as
+is. :class:`Blocks` is the assembled test, a public value: build it, replace a block, run it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import load_config
+from ..plant.daqmodel import daq_enabled
+from ..records import prepare_components
+from ..registry import BuildContext
+from .builtins import make
+
+
+@dataclass
+class Blocks:
+    """The blocks of one test, built from a configuration (or given), not yet run."""
+
+    config: dict
+    setup: object
+    plant: object
+    substructure: object
+    compensator: object
+    ground_accel: np.ndarray          # (samples, components) in the substructure's units
+    record_name: str
+    design_info: dict = field(default_factory=dict)
+
+    @property
+    def transforms(self):
+        """The setup (its name when the platform was the only setup)."""
+        return self.setup
+
+    @property
+    def platform(self):
+        """The platform geometry of a platform setup (None for other setups)."""
+        return getattr(self.setup, "platform", None)
+
+    def replace(self, **changes) -> "Blocks":
+        """A copy with some blocks replaced: ``blocks.replace(compensator=MyCompensator(blocks.setup.dofs))``."""
+        return dataclasses.replace(self, **changes)
+
+
+def make_plant(cfg: dict, ctx: BuildContext):
+    """The plant of ``[plant] model`` (``ctx.setup`` built), behind the DAQ model of ``[daq]`` and the faults of
+    ``[[faults]]``. A remote plant (``remote = True``: the network plant) is not wrapped here: its DAQ model and
+    faults are applied where it runs (``marths target`` builds them with this same function)."""
+    plant = make("plant", cfg, ctx)
+    if getattr(plant, "remote", False):
+        return plant
+    if daq_enabled(cfg):
+        from ..plant.daqmodel import daq_from_options
+
+        daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
+        plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
+    if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
+        from ..plant.faults import faults_from_config
+
+        plant = faults_from_config(cfg["faults"], plant, cfg["loop"]["dt"])
+    return plant
+
+
+def build(config=None, overrides: dict | None = None, *, setup=None, plant=None, substructure=None,
+          compensator=None) -> Blocks:
+    """Validate the configuration and build every block of the test; a block given as an object is used as is.
+    ``substructure`` may also be a callable ``f(ctx)`` that builds it from the setup and plant built here
+    (``ctx.setup``, ``ctx.plant``; ``marths site`` builds its remote client so)."""
+    cfg = load_config(config, overrides)
+    dt = cfg["loop"]["dt"]
+    rec = cfg["record"]
+    ag, gms = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
+    from ..substructure.hybrid import ground_signals
+
+    ground = ground_signals(ag.shape[1], rec["units"])
+    ctx = BuildContext(cfg, dt, ground=ground)
+    ctx.setup = setup if setup is not None else make("setup", cfg, ctx)
+    ctx.plant = plant if plant is not None else make_plant(cfg, ctx)
+    plant = ctx.plant
+    if substructure is None:
+        substructure = make("substructure", cfg, ctx)
+    elif callable(substructure) and not hasattr(substructure, "step"):   # built from the setup and plant
+        substructure = substructure(ctx)
+    ctx.substructure = substructure
+    info: dict = {}
+    mode = cfg["compensation"]["mode"]
+    if compensator is None:
+        made = make("compensator", cfg, ctx)
+        compensator, info = made if isinstance(made, tuple) else (made, {})
+    else:  # a user object: name it by what it is, not by the configuration's mode
+        mode = getattr(compensator, "name", None) or type(compensator).__name__
+    info = {"mode": mode, **ctx.info, **info}
+    return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, "+".join(g.name for g in gms), info)
