@@ -15,6 +15,8 @@ from marths.benchmark import multiaxial as mb
 from marths.errors import ConfigError
 from marths.records import load_record, prepare_record
 
+from helpers import run_marths
+
 
 # ------------------------------------------------------------------------------------------- an independent emulation
 def _newmark(M, K, C, dt):
@@ -409,21 +411,13 @@ def test_config_is_an_ordinary_configuration(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ the command line
-def _cli(*args, cwd):
-    import subprocess
-    import sys
-
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
-
-
 def test_cli_json_of_the_multiaxial_benchmark(tmp_path):
     import json
     from importlib import resources
 
     import jsonschema
 
-    p = _cli("benchmark", "marths", "--duration", "8", "--perturbed", "2", "--json", "-q", cwd=tmp_path)
+    p = run_marths("benchmark", "marths", "--duration", "8", "--perturbed", "2", "--json", "-q", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
     jsonschema.validate(d, json.loads((resources.files("marths") / "schemas" / "benchmark.json").read_text()))
@@ -435,5 +429,5 @@ def test_cli_json_of_the_multiaxial_benchmark(tmp_path):
 
 @pytest.mark.parametrize("args,name", [(["--case", "2"], "--case"), (["--compensator", "sample"], "sample")])
 def test_cli_multiaxial_bad_input_is_one_line(tmp_path, args, name):
-    p = _cli("benchmark", "marths", *args, cwd=tmp_path)
+    p = run_marths("benchmark", "marths", *args, cwd=tmp_path)
     assert p.returncode == 1 and p.stderr.count("\n") == 1 and name in p.stderr, p.stderr

@@ -5,8 +5,6 @@ shared/data/benchmarks/README.md section 1)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from importlib import resources
 
 import jsonschema
@@ -15,6 +13,8 @@ import pytest
 from scipy import linalg
 
 from marths.benchmark import vrths
+
+from helpers import run_marths
 
 
 def test_case_matrices_are_the_papers_structure():
@@ -105,15 +105,10 @@ def test_model_based_feedforward_reaches_the_sensor_noise_floor():
     assert noisy["criteria"]["J4"] < 0.15 * vrths.TABLE3[1][3]          # 2.97 % against the sample's 36.1 %
 
 
-def marths(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
-
-
 def test_cli_json_with_perturbed_plants(tmp_path):
     # (every one of 20 perturbed plants is stable by the package's own check above and, measured, over the full
     # record: `marths benchmark vrths --perturbed 20`, J2 mean 10.46 %, max 11.04 %; here three, 7 s)
-    p = marths("benchmark", "vrths", "--perturbed", "3", "--duration", "7", "--json", "-q", cwd=tmp_path)
+    p = run_marths("benchmark", "vrths", "--perturbed", "3", "--duration", "7", "--json", "-q", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
     jsonschema.validate(d, json.loads((resources.files("marths") / "schemas" / "benchmark.json").read_text()))
@@ -132,7 +127,7 @@ def test_cli_json_with_perturbed_plants(tmp_path):
 @pytest.mark.parametrize("args,name", [(["--case", "5"], "--case"), (["--compensator", "bogus"], "--compensator"),
                                        (["--perturbed", "-1"], "--perturbed"), (["--noise", "loud"], "--noise")])
 def test_cli_bad_input_is_one_line(tmp_path, args, name):
-    p = marths("benchmark", "vrths", *args, cwd=tmp_path)
+    p = run_marths("benchmark", "vrths", *args, cwd=tmp_path)
     assert p.returncode == 1 and p.stderr.count("\n") == 1 and name in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
 

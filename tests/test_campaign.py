@@ -5,10 +5,8 @@ recorded with their reason, a campaign killed midway completed by a rerun, the C
 import asyncio
 import io
 import json
-import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from contextlib import redirect_stderr, redirect_stdout
@@ -21,6 +19,8 @@ import pandas as pd
 import pytest
 
 from marths.procedures.campaign import load_campaign, plan, run_campaign
+
+from helpers import start_marths
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -155,9 +155,8 @@ def test_a_campaign_killed_midway_is_completed_by_a_rerun_without_redoing_finish
     f = write(tmp_path, SMALL)
     out = tmp_path / "out"
     runs = out / "camp" / "runs"
-    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "campaign", str(f), "--workers", "0", "-q",
-                          "--no-figures", "--output", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                         env={**os.environ, "MPLBACKEND": "Agg"})
+    p = start_marths("campaign", str(f), "--workers", "0", "-q", "--no-figures", "--output", str(out),
+                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     t0 = time.monotonic()
     while len(list(runs.glob("run_*.json"))) < 2 and p.poll() is None and time.monotonic() - t0 < 60:
         time.sleep(0.01)

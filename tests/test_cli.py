@@ -1,20 +1,16 @@
 """The command line: JSON contract, exit codes and one-line errors."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from marths.cli import main
 
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd)
+from helpers import run_marths
 
 
 def test_run_json_prints_exactly_one_object(tmp_path):
-    p = run_cli("run", "--duration", "2", "--json", "--seed", "1", "--output", str(tmp_path), "--no-figures")
+    p = run_marths("run", "--duration", "2", "--json", "--seed", "1", "--output", str(tmp_path), "--no-figures")
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)  # the whole of stdout is one JSON object
     assert isinstance(d["record"], str) and d["record"] == "elcentro_1940_ns"
@@ -63,7 +59,7 @@ def test_config_command_lists_keys(capsys):
 
 
 def test_compare_runs_the_three_modes(tmp_path):
-    p = run_cli("compare", "--duration", "3", "--json", "-q", "--output", str(tmp_path))
+    p = run_marths("compare", "--duration", "3", "--json", "-q", "--output", str(tmp_path))
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert [d[m]["compensation"] for m in ("none", "ff", "ff+fb")] == ["none", "ff", "ff+fb"]

@@ -6,13 +6,14 @@ import json
 import re
 import shlex
 import subprocess
-import sys
 from importlib import resources
 from pathlib import Path
 
 import h5py
 import jsonschema
 import pytest
+
+from helpers import marths_argv, run_marths
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,11 +23,6 @@ def readme_commands() -> list[str]:
     block = re.search(r"<!-- readme-commands -->\s*```bash\n(.*?)```\s*<!-- /readme-commands -->", text, re.S)
     assert block, "README.md: the block of commands between <!-- readme-commands --> markers is missing"
     return [line.strip() for line in block.group(1).splitlines() if line.strip()]
-
-
-def marths(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          env={**__import__("os").environ, "MPLBACKEND": "Agg"})
 
 
 def schema(command: str) -> dict:
@@ -50,7 +46,7 @@ def readme_folder(tmp_path_factory):
     for line in readme_commands():
         argv = shlex.split(line)
         assert argv[0] == "marths", line
-        p = marths(*argv[1:], cwd=cwd)
+        p = run_marths(*argv[1:], cwd=cwd)
         assert p.returncode == 0, f"{line}: exit {p.returncode}\n{p.stderr[-2000:]}"
         assert "Traceback" not in p.stderr, line
         done.append(line)
@@ -96,12 +92,12 @@ def test_inspect_names_the_kind_and_status_of_each_of_the_four_kinds(readme_fold
     expect = {"elcentro_1940_ns_10pct_ff_fb.h5": ("run", "completed"), "sysid.h5": ("sysid", None),
               "sysid_controller.h5": ("controller", None), "calibration_small-lbcb.json": ("calibration", None)}
     for name, (kind, status) in expect.items():
-        p = marths("inspect", str(out / name), "--json", cwd=cwd)
+        p = run_marths("inspect", str(out / name), "--json", cwd=cwd)
         assert p.returncode == 0, p.stderr
         d = json.loads(p.stdout)
         jsonschema.validate(d, schema("inspect"))
         assert (d["kind"], d["status"]) == (kind, status)
-        text = marths("inspect", str(out / name), cwd=cwd).stdout
+        text = run_marths("inspect", str(out / name), cwd=cwd).stdout
         assert kind in text.splitlines()[0]
 
 
@@ -111,7 +107,7 @@ def test_inspect_of_what_is_not_a_marths_file_is_one_line_and_exit_1(tmp_path):
     with h5py.File(tmp_path / "foreign.h5", "w") as h5:
         h5["x"] = [1.0, 2.0]
     for name in ("empty.h5", "notes.txt", "foreign.h5", "missing.h5"):
-        p = marths("inspect", name, cwd=tmp_path)
+        p = run_marths("inspect", name, cwd=tmp_path)
         assert p.returncode == 1 and p.stderr.count("\n") == 1 and name in p.stderr, (name, p.stderr)
         assert "Traceback" not in p.stderr
 
@@ -121,8 +117,8 @@ def test_plot_hysteresis_of_the_steel_column_run(readme_folder):
     out = cwd / "marths_output"
     pngs = list(out.glob("elcentro_1940_ns_10pct_ff_fb_physical_steel-column_hysteresis_ux*.png"))
     assert len(pngs) == 2  # the run's own and the one `marths plot` made beside it (never overwritten)
-    p = marths("plot", str(out / "elcentro_1940_ns_10pct_ff_fb_physical_steel-column.h5"), "--kind", "hysteresis",
-               "--json", cwd=cwd)
+    p = run_marths("plot", str(out / "elcentro_1940_ns_10pct_ff_fb_physical_steel-column.h5"), "--kind", "hysteresis",
+                   "--json", cwd=cwd)
     d = json.loads(p.stdout)
     jsonschema.validate(d, schema("plot"))
     assert d["figures"] and all(Path(f).exists() for f in d["figures"]) and d["figures"][0].endswith("_3.png")
@@ -130,7 +126,7 @@ def test_plot_hysteresis_of_the_steel_column_run(readme_folder):
 
 # ------------------------------------------------------------------------------------------------ the JSON of every
 def check(command, args, cwd, rc=0):
-    p = marths(command, *args, "--json", cwd=cwd)
+    p = run_marths(command, *args, "--json", cwd=cwd)
     assert p.returncode == rc, p.stderr[-2000:]
     d = json.loads(p.stdout)      # exactly one object: the whole of stdout
     jsonschema.validate(d, schema(command))
@@ -199,26 +195,26 @@ def test_output_ending_in_the_suffix_is_that_file(readme_folder, tmp_path):
 @pytest.mark.parametrize("args", [["run", "--bogus"], ["run", "--scale", "abc"], ["frobnicate"],
                                   ["plot", "x.h5", "--kind", "polar"]])
 def test_usage_errors_are_one_line_exit_1_with_a_pointer_to_help(tmp_path, args):
-    p = marths(*args, cwd=tmp_path)
+    p = run_marths(*args, cwd=tmp_path)
     assert p.returncode == 1 and p.stderr.count("\n") == 1 and "--help" in p.stderr, p.stderr
 
 
 def test_old_underscore_spellings_are_accepted_with_a_note(tmp_path):
-    p = marths("kinematics", "--preset", "full_scale_lbcb", cwd=tmp_path)
+    p = run_marths("kinematics", "--preset", "full_scale_lbcb", cwd=tmp_path)
     assert p.returncode == 0 and "spelled full-scale-lbcb now" in p.stderr
 
 
 def test_a_closed_pipe_ends_quietly(tmp_path):
-    p = subprocess.run(f"{shlex.quote(sys.executable)} -m marths.cli config | head -n 2", shell=True,
+    p = subprocess.run(f"{shlex.join(marths_argv('config'))} | head -n 2", shell=True,
                        capture_output=True, text=True, cwd=tmp_path)
     assert p.returncode == 0 and p.stdout.count("\n") == 2 and p.stderr == "", p.stderr
 
 
 def test_aborted_run_exits_2_and_bad_input_exits_1(tmp_path):
-    p = marths("run", "--scale", "5", "--duration", "10", "--compensation", "none", "-q", "--no-figures",
-               cwd=tmp_path)
+    p = run_marths("run", "--scale", "5", "--duration", "10", "--compensation", "none", "-q", "--no-figures",
+                   cwd=tmp_path)
     assert p.returncode == 2 and "ABORTED" in p.stdout
-    p = marths("run", "--scale", "50", "-q", cwd=tmp_path)
+    p = run_marths("run", "--scale", "50", "-q", cwd=tmp_path)
     assert p.returncode == 1 and "record.scale = 50 is out of range (0, 5]" in p.stderr
 
 

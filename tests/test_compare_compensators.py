@@ -4,17 +4,12 @@ registered compensators, on the Chapter 7 test or a built-in benchmark."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from importlib import resources
 
 import jsonschema
 import pytest
 
-
-def marths(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
+from helpers import run_marths
 
 
 def schema():
@@ -22,7 +17,7 @@ def schema():
 
 
 def test_compare_any_compensators_on_chapter7(tmp_path):
-    p = marths("compare", "--duration", "6", "--compensators", "none,ff,polynomial", "--json", "-q", cwd=tmp_path)
+    p = run_marths("compare", "--duration", "6", "--compensators", "none,ff,polynomial", "--json", "-q", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
     jsonschema.validate(d, schema())
@@ -40,8 +35,8 @@ def test_compare_any_compensators_on_chapter7(tmp_path):
 
 
 def test_compare_on_the_vrths_benchmark(tmp_path):
-    p = marths("compare", "--benchmark", "vrths", "--duration", "8", "--compensators", "lti,ff", "--json", "-q",
-               "--no-figures", cwd=tmp_path)
+    p = run_marths("compare", "--benchmark", "vrths", "--duration", "8", "--compensators", "lti,ff", "--json", "-q",
+                   "--no-figures", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
     jsonschema.validate(d, schema())
@@ -55,14 +50,14 @@ def test_compare_on_the_vrths_benchmark(tmp_path):
                                        (["--compensators", "ff,ff"], "distinct"),
                                        (["--benchmark", "vrths", "examples/uniaxial.toml"], "not both")])
 def test_compare_bad_input_is_one_line(tmp_path, args, name):
-    p = marths("compare", *args, cwd=tmp_path)
+    p = run_marths("compare", *args, cwd=tmp_path)
     assert p.returncode == 1 and p.stderr.count("\n") == 1 and name in p.stderr, p.stderr
 
 
 def test_every_run_record_holds_the_assessment_indices(tmp_path):
     from marths.store import read_run
 
-    p = marths("run", "--compensation", "none", "--duration", "6", "--json", "-q", "--no-figures", cwd=tmp_path)
+    p = run_marths("run", "--compensation", "none", "--duration", "6", "--json", "-q", "--no-figures", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
     a = d["assessment"]["ux"]

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-MARTHS = [sys.executable, "-m", "marths.cli"]
+from helpers import start_marths
+
 URL_RE = re.compile(r"marths console: (http://\S+)")
 LIVE_TOML = """
 [record]
@@ -41,8 +42,7 @@ class Proc:
     """A marths subprocess whose stderr is read line by line in a thread (so it never blocks)."""
 
     def __init__(self, args, cwd):
-        self.p = subprocess.Popen([*MARTHS, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True)
+        self.p = start_marths(*args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.lines: queue.Queue = queue.Queue()
         self.err: list = []
         threading.Thread(target=self._read, daemon=True).start()

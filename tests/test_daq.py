@@ -4,6 +4,9 @@ Bounds are a small multiple of what was measured (the measured figure is in the 
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -75,16 +78,46 @@ def test_quantization_error_is_within_half_an_lsb_with_std_lsb_over_sqrt12():
     assert np.array_equal(out["sensors"], q[:, [0, 1, 0]] + np.column_stack([0 * q[:, :2], q[:, 1]]))  # untouched
 
 
+def nearest_codes(x, step: Fraction) -> tuple[np.ndarray, np.ndarray]:
+    """The codes of an ideal converter of resolution ``step`` from its definition, in exact rational arithmetic (no
+    marths, no floating-point rounding of x / step): the integer nearest to x / step, a half rounding up. Second,
+    the code a converter computing x / step in floating point may give as well: the other neighbour where x / step
+    lies within 1e-9 of a half (a near-tie), else the same code."""
+    codes, other = [], []
+    for v in np.ravel(x):
+        r = Fraction(float(v)) / step
+        c = math.floor(r + Fraction(1, 2))
+        codes.append(c)
+        other.append((2 * math.floor(r) + 1 - c) if abs(r - math.floor(r) - Fraction(1, 2)) < 1e-9 else c)
+    return np.reshape(codes, np.shape(x)), np.reshape(other, np.shape(x))
+
+
+def ideal_converter(x, full_scale: float, bits: int) -> np.ndarray:
+    """An ideal bipolar converter from its definition: LSB = 2 FS / 2^bits; the code the integer nearest to x / LSB
+    (exact arithmetic, :func:`nearest_codes`), held in [-2^(bits-1), 2^(bits-1) - 1]; the output code x LSB."""
+    step = Fraction(2 * full_scale) / 2**bits
+    codes, _ = nearest_codes(x, step)
+    half = 2 ** (bits - 1)
+    return np.clip(codes, -half, half - 1).astype(float) * float(step)
+
+
 def test_bits_and_full_scale_reproduce_the_16_bit_converter():
+    """Commands through 16-bit converters of +-10 and +-5 mm and load cells through a 12-bit one of +-100 kN, driven
+    past full scale (+-14 mm): every output is the ideal converter's, bit for bit. (Each LSB, FS / 2^(bits-1), is a
+    power-of-two fraction of FS, so code x LSB is exact in floating point and the DAQ can match the exact
+    arithmetic exactly; measured: 0 of the 10 000 command and 10 000 load-cell samples differ.)"""
     rng = np.random.default_rng(0)
     q = rng.uniform(-14.0, 14.0, size=(5000, 2))
     fs = np.array([10.0, 5.0])
     out, applied = drive(DAQPlant(EchoPlant(), command=Channels(bits=16, full_scale=fs),
                                   load_cells=Channels(bits=12, full_scale=100.0)), q)
-    ref = np.column_stack([quantize(q[:, i], fs[i], bits=16) for i in range(2)])
-    assert np.array_equal(applied, ref)          # marths.plant.daq.quantize: the same converter, bit for bit
+    ref = np.column_stack([ideal_converter(q[:, i], fs[i], bits=16) for i in range(2)])
+    assert np.array_equal(applied, ref)
     assert np.all(applied <= fs - 2 * fs / 2**16) and np.all(applied >= -fs)   # code range [-FS, FS - LSB]
-    assert np.array_equal(out["load_cells"], quantize(10.0 * ref, 100.0, bits=12))
+    assert np.any(applied == -fs) and np.any(applied == fs - 2 * fs / 2**16)   # both ends reached (saturated)
+    assert np.array_equal(out["load_cells"], ideal_converter(10.0 * applied, 100.0, bits=12))
+    # marths.plant.daq.quantize, the vectorised helper of the same converter, agrees with the model bit for bit
+    assert np.array_equal(applied, np.column_stack([quantize(q[:, i], fs[i], bits=16) for i in range(2)]))
 
 
 def test_saturation_clips_at_the_limits_independently_of_the_resolution():
@@ -94,7 +127,13 @@ def test_saturation_clips_at_the_limits_independently_of_the_resolution():
     lo, hi = np.array([-0.5, -1.0]), np.array([0.3, 1.5])
     assert np.array_equal(out["lvdt"], np.clip(q, lo, hi))
     s_true = np.column_stack([q[:, 0], q[:, 1], q.sum(axis=1)])
-    assert np.array_equal(out["sensors"], np.clip(np.floor(s_true / 0.1 + 0.5) * 0.1, -0.55, 0.55))
+    # the nearest code of an LSB of exactly 0.1 mm, times the LSB, held at the limits; at a near-tie either neighbour
+    # (measured: 80 near-ties of the 12 003 samples, the ramp's odd multiples of 0.05 mm; the DAQ reads the other
+    # neighbour at 1 of them, -0.55 mm, whose floating-point quotient by 0.1 is exactly -5.5: code -5)
+    codes, other = nearest_codes(s_true, Fraction(1, 10))
+    read = lambda c: np.clip(c * 0.1, -0.55, 0.55)  # noqa: E731
+    assert np.all((out["sensors"] == read(codes)) | (out["sensors"] == read(other)))
+    assert np.count_nonzero(out["sensors"] != read(codes)) <= 3
     assert out["sensors"].max() == 0.55 and out["sensors"].min() == -0.55   # exactly the limit when saturated
 
 

@@ -17,6 +17,8 @@ from marths.loop import executive as exe
 from marths.store import read_run
 from marths.store.inspect import inspect
 
+from helpers import start_marths
+
 RATE, ACCEL = 20.0, 400.0          # the ramps of these tests: mm/s and mm/s^2
 DT = 1e-3
 
@@ -131,9 +133,8 @@ def test_the_operator_holds_and_resumes_from_another_thread(tmp_path):
 
 def test_sigterm_ramps_to_rest_and_records_the_reason(tmp_path):
     (tmp_path / "term.toml").write_text('[interlocks]\ndeadline = "continue"\n')   # a busy host: SIGTERM only
-    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", str(tmp_path / "term.toml"), "--pace", "-q",
-                          "--no-figures", "--output", str(tmp_path), "--name", "term", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+    p = start_marths("run", str(tmp_path / "term.toml"), "--pace", "-q", "--no-figures", "--output", str(tmp_path),
+                     "--name", "term", "--json", stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for _ in range(1200):      # the record appears as the loop starts (after the design, slower on a busy host)
         if (tmp_path / "term.h5").exists() or p.poll() is not None:
             break
@@ -161,8 +162,7 @@ def test_sigkill_leaves_an_incomplete_record_with_every_flushed_sample(tmp_path)
     cfg = tmp_path / "run.toml"
     cfg.write_text('[loop]\npace = true\nflush_s = 0.2\n[output]\nfigures = false\nname = "killed"\n'
                    f'dir = "{tmp_path.as_posix()}"\n')
-    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "run", str(cfg), "-q"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = start_marths("run", str(cfg), "-q", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = tmp_path / "killed.h5"
     for _ in range(600):                     # the record appears when the loop starts (after the design)
         if path.exists():

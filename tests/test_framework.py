@@ -2,8 +2,6 @@
 checks, multi-component ground motion (issue 9)."""
 
 import json
-import subprocess
-import sys
 from importlib import metadata
 from pathlib import Path
 
@@ -26,19 +24,17 @@ from marths.substructure.hybrid import NumericalSubstructure
 from marths.substructure.models import sdof_chapter7
 from marths.substructure.sdof import SDOFParameters
 
+from helpers import run_marths
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
 CH7_KEYS = {"record", "scale", "compensation", "dt", "steps", "metrics", "timing", "output"}
 
 
-def cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd)
-
-
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_every_example_runs_from_the_command_line(tmp_path, path):
     """`marths run examples/X.toml --json` (2 s of the record): the Chapter 7 JSON shape plus the setup."""
-    p = cli("run", str(path), "--json", "--duration", "2", "-q", "--output", str(tmp_path))
+    p = run_marths("run", str(path), "--json", "--duration", "2", "-q", "--output", str(tmp_path))
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert set(d) >= CH7_KEYS | {"setup"}
@@ -263,6 +259,6 @@ def test_files_in_a_config_are_found_beside_it(tmp_path):
 def test_inconsistent_blocks_in_toml_are_one_line_and_exit_1(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text + '[record]\nduration = 1.0\n[output]\nfigures = false\n')
-    p = cli("run", str(path), "-q", "--output", str(tmp_path))
+    p = run_marths("run", str(path), "-q", "--output", str(tmp_path))
     assert p.returncode == 1, p.stderr
     assert message in p.stderr and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr

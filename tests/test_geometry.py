@@ -1,8 +1,6 @@
 """Platform library: presets, TOML geometry, exact FKT with refusals, velocity limit, control points (thesis Ch. 4)."""
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 from importlib import resources
 
@@ -13,6 +11,8 @@ from marths.errors import ConfigError, KinematicsError
 from marths.platform import (JointSet, load_geometry, load_preset, transform_pose, transform_wrench)
 from marths.platform import kinematics as kin
 from marths.platform.transforms import CartesianTransforms
+
+from helpers import run_marths
 
 RNG = np.random.default_rng(42)
 
@@ -186,8 +186,7 @@ def test_cli_kinematics_prints_the_sensor_jacobian():
     """``marths kinematics --json`` prints the sensor Jacobian at home in mm/mm and mm/deg: against central finite
     differences of sensor lengths computed here from the preset's joints (|p + R b - a|, no marths kinematics;
     measured 1.2e-10). (That those joints give Figure 4.4 is the regression of their derivation in test_platform.)"""
-    p = subprocess.run([sys.executable, "-m", "marths.cli", "kinematics", "--preset", "small_lbcb", "--joints",
-                        "sensors", "--pose", "0,0,0,0,0,0", "--json"], capture_output=True, text=True)
+    p = run_marths("kinematics", "--preset", "small_lbcb", "--joints", "sensors", "--pose", "0,0,0,0,0,0", "--json")
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     s = load_preset("small_lbcb").sensors

@@ -22,7 +22,6 @@ import signal
 import socket
 import struct
 import subprocess
-import sys
 import threading
 import time
 
@@ -35,7 +34,7 @@ from marths.errors import ConfigError
 from marths.net import udp
 from marths.store import read_run
 
-ENV = {**os.environ, "MPLBACKEND": "Agg"}
+from helpers import run_marths, start_marths
 
 
 def schema(command: str) -> dict:
@@ -64,8 +63,7 @@ def _readline(stream, deadline: float) -> str:
 
 def start_target(*args, cwd, listen_on_stderr=False):
     """``marths target --port 0 ARGS`` and the port it prints once listening (stdout; stderr with --json)."""
-    p = subprocess.Popen([sys.executable, "-m", "marths.cli", "target", "--port", "0", *args], cwd=cwd, env=ENV,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = start_marths("target", "--port", "0", *args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     return p, (p.stderr if listen_on_stderr else p.stdout)
 
 
@@ -80,11 +78,6 @@ def stop(p) -> tuple[int, str, str]:
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=30)
     return p.returncode, out.decode(), err.decode()
-
-
-def marths_cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          env=ENV, timeout=180)
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +106,7 @@ def test_chapter7_over_the_network_is_the_in_process_test(targets, tmp_path):
     # a generous time-out: this test is about the numbers, not the timing (a stale sample would hold old readings)
     (tmp_path / "net.toml").write_text("[plant.network]\ntimeout_ms = 20.0\n")
     port = targets["ports"]["plain"]
-    p = marths_cli("run", "net.toml", "--target", f"127.0.0.1:{port}", "--duration", str(DURATION), "--json", "-q",
+    p = run_marths("run", "net.toml", "--target", f"127.0.0.1:{port}", "--duration", str(DURATION), "--json", "-q",
                    "--no-figures", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     d = json.loads(p.stdout)
@@ -153,7 +146,7 @@ def test_dropped_and_delayed_readings_hold_the_test_and_the_record_says_why(targ
     (tmp_path / "fault.toml").write_text("[record]\nduration = 2.0\n[plant.network]\ntimeout_ms = 5.0\n"
                                          "stale_limit = 10\n[executive]\nhold_timeout_s = 0.05\n")
     port = targets["ports"]["faulty"]
-    p = marths_cli("run", "fault.toml", "--target", f"127.0.0.1:{port}", "--json", "-q", "--no-figures", cwd=tmp_path)
+    p = run_marths("run", "fault.toml", "--target", f"127.0.0.1:{port}", "--json", "-q", "--no-figures", cwd=tmp_path)
     assert p.returncode == 2, p.stderr[-2000:]          # an aborted run, as marths run gives for any interlock
     d = json.loads(p.stdout)
     rec = read_run(tmp_path / d["output"])

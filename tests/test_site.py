@@ -23,6 +23,8 @@ import pytest
 from marths.procedures.site import serve, site_map
 from marths.store import read_run
 
+from helpers import run_marths, start_marths
+
 K_ROD = 0.994          # kN/mm: the rod's lateral stiffness, thesis (7.4), the default [specimen] k_ux_ux
 M_FLOOR = 0.0024       # kN s^2/mm (2.4 t) per floor: first mode 2.0 Hz, second 5.2 Hz
 
@@ -85,8 +87,8 @@ def _listening_port(proc, limit_s=120.0) -> int:
 
 def test_opensees_generic_client_against_the_frame_with_an_elastic_spring(tmp_path):
     reference = _frame()
-    site = subprocess.Popen([sys.executable, "-m", "marths", "site", "--port", "0", "--json", "--no-figures",
-                             "--output", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    site = start_marths("site", "--port", "0", "--json", "--no-figures", "--output", str(tmp_path),
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         port = _listening_port(site)
         # OpenSees holds the GIL while it waits on the socket: the client runs in a process of its own too
@@ -240,7 +242,6 @@ def test_the_map_of_the_client_dofs():
 
 
 def test_bad_site_options_are_one_line(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "marths", "site", "--port", "70000"], capture_output=True, text=True,
-                       timeout=60, cwd=tmp_path)
+    p = run_marths("site", "--port", "70000", timeout=60, cwd=tmp_path)
     assert p.returncode == 1 and "site.port" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1

@@ -5,8 +5,6 @@ record exits 1 with that line (it used to end in a traceback from read_run)."""
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -22,9 +20,7 @@ from marths.store.common import jsonable
 from marths.store.controller import load_controller
 from marths.store.sysid import read_sysid
 
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True, cwd=cwd)
+from helpers import run_marths
 
 
 @pytest.fixture(scope="module")
@@ -60,18 +56,24 @@ WANTED = {"run": "a run record", "sysid": "an identification file", "controller"
 LABEL = {"run": "run record", "sysid": "sysid file", "controller": "controller file", "calibration": "calibration file"}
 
 
-def test_every_reader_reads_its_own_kind(files):
-    assert set(read_run(files["run"])["data"]) == {"time", "actuator_stroke", "load_cell"}
-    assert read_sysid(files["sysid"])["dt"] == 1e-3
-    assert load_controller(files["controller"])[0].shape == (6, 6, 4)
-    assert load_calibration(files["calibration"])[2] == {"preset": "small_lbcb"}
+#: what each reader gives for the file of its own kind that the fixture wrote
+READS_ITS_OWN = {
+    "run": lambda got: set(got["data"]) == {"time", "actuator_stroke", "load_cell"},
+    "sysid": lambda got: got["dt"] == 1e-3,
+    "controller": lambda got: got[0].shape == (6, 6, 4),
+    "calibration": lambda got: got[2] == {"preset": "small_lbcb"},
+}
 
 
-@pytest.mark.parametrize("reader", list(READERS))
-@pytest.mark.parametrize("given", ["run", "sysid", "controller", "calibration"])
+@pytest.mark.parametrize("kind", list(READERS))
+def test_every_reader_reads_its_own_kind(files, kind):
+    assert READS_ITS_OWN[kind](READERS[kind](files[kind]))
+
+
+# every reader given every marths file of another kind: the 12 off-diagonal cases of the 4 x 4 (the 4 diagonal ones,
+# a reader given its own kind, are test_every_reader_reads_its_own_kind above)
+@pytest.mark.parametrize("reader, given", [(r, g) for r in READERS for g in READERS if r != g])
 def test_a_marths_file_of_another_kind_is_named_with_what_to_do(files, reader, given):
-    if reader == given:
-        return
     path = files[given]
     with pytest.raises(ConfigError) as exc:
         READERS[reader](path)
@@ -113,7 +115,7 @@ def test_capacity_of_a_file_that_is_not_a_run_record_is_one_line_and_exit_1(file
     controller file (both written by marths), an empty file and a text file."""
     name = files[given].name
     shutil.copy(files[given], tmp_path / name)
-    p = run_cli("capacity", name, cwd=tmp_path)
+    p = run_marths("capacity", name, cwd=tmp_path)
     assert p.returncode == 1
     assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1
     assert p.stderr.startswith(f"marths: error: {what}")
@@ -122,7 +124,7 @@ def test_capacity_of_a_file_that_is_not_a_run_record_is_one_line_and_exit_1(file
 
 def test_capacity_of_a_run_record_still_works(files, tmp_path):
     shutil.copy(files["run"], tmp_path / "run.h5")
-    p = run_cli("capacity", "run.h5", "--json", cwd=tmp_path)
+    p = run_marths("capacity", "run.h5", "--json", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["exceeds_pump"] is False
     assert (tmp_path / "run_capacity.png").is_file()

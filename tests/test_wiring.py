@@ -12,9 +12,7 @@ from marths.cli import main
 from marths.errors import ConfigError
 from marths.substructure.schemes import INTEGRATORS
 
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "marths.cli", *args], capture_output=True, text=True)
+from helpers import run_marths
 
 
 @pytest.mark.parametrize("integrator", sorted(INTEGRATORS))
@@ -70,8 +68,8 @@ def test_simulate_json_and_list():
     rho_inf 0.5, 1 ms, within 3.2e-5 relative on every floor)."""
     from marths.records import load_record, prepare_record
 
-    p = cli("simulate", "--structure", "shear-building", "--stories", "3", "--integrator", "kr-alpha",
-            "--rho-inf", "0.5", "--record", "elc", "--scale", "0.1", "--duration", "10", "--json")
+    p = run_marths("simulate", "--structure", "shear-building", "--stories", "3", "--integrator", "kr-alpha",
+                   "--rho-inf", "0.5", "--record", "elc", "--scale", "0.1", "--duration", "10", "--json")
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d["integrator"] == "kr-alpha" and d["dof"] == 3 and d["stable"] is True
@@ -79,7 +77,7 @@ def test_simulate_json_and_list():
     ref = _shear_building_reference(prepare_record(load_record("elc"), 1e-3, 0.1, 10.0), 1e-3)
     assert np.allclose(d["peak_displacement"], ref, rtol=1e-4, atol=0)
     assert len(d["peak_interface_force"]) == 1   # one interface DOF (its value is k^E u: restating it tests nothing)
-    p = cli("simulate", "--integrator", "list")
+    p = run_marths("simulate", "--integrator", "list")
     assert p.returncode == 0 and all(name in p.stdout for name in INTEGRATORS)
 
 
@@ -125,17 +123,17 @@ def test_opensees_building_agrees_with_marths():
 
 
 def test_physical_plant_from_the_command_line(tmp_path):
-    p = cli("run", "--plant", "physical", "--specimen", "steel-column", "--duration", "4", "--json", "-q",
-            "--output", str(tmp_path), "--no-figures")
+    p = run_marths("run", "--plant", "physical", "--specimen", "steel-column", "--duration", "4", "--json", "-q",
+                   "--output", str(tmp_path), "--no-figures")
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d["metrics"]["ux"]["npae_pct"] < 7.0   # measured 4.68 % (4 s, steel column, ff+fb)
-    c = cli("capacity", d["output"], "--json", "--no-figure")
+    c = run_marths("capacity", d["output"], "--json", "--no-figure")
     assert c.returncode == 0, c.stderr
     cap = json.loads(c.stdout)
     assert cap["pump_capacity_lpm"] == pytest.approx(37.85) and cap["exceeds_pump"] is False
     assert set(cap["actuators"]) == {"X1", "X2", "Y1", "Z1", "Z2", "Z3"}
-    k = cli("plant-check", "--method", "linear", "--json")
+    k = run_marths("plant-check", "--method", "linear", "--json")
     assert k.returncode == 0, k.stderr
     chk = json.loads(k.stdout)
     assert chk["band_hz"] == [0.1, 20.0]
@@ -152,21 +150,21 @@ def test_steel_column_needs_the_physical_plant(tmp_path):
 def test_identify_design_run_pipeline_from_the_command_line(tmp_path):
     """marths identify -> marths design -> marths run --controller, each with its JSON contract."""
     sysid = tmp_path / "sysid.h5"
-    p = cli("identify", "--duration", "40", "--output", str(sysid), "--json", "-q")
+    p = run_marths("identify", "--duration", "40", "--output", str(sysid), "--json", "-q")
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert set(d) >= {"min_multiple_coherence_0_20hz", "condition_number_max", "fit", "output"}
     # measured: coherence 0.99947 (1 - gamma^2 = 5.3e-4), condition number 1.90
     assert d["min_multiple_coherence_0_20hz"] > 0.999 and d["condition_number_max"] < 3.0
     assert set(d["fit"]) == {"max_mag_error_db", "max_phase_error_deg"} and sysid.exists()
-    q = cli("design", str(sysid), "--json")
+    q = run_marths("design", str(sysid), "--json")
     assert q.returncode == 0, q.stderr
     c = json.loads(q.stdout)
     assert c["closed_loop_stable"] is True and c["ff_tracking_bandwidth_hz"] > 20   # measured 26.4 Hz
     runs = {}
     for mode in ("none", "ff+fb"):
-        r = cli("run", "--controller", c["output"], "--compensation", mode, "--duration", "15", "--json", "-q",
-                "--output", str(tmp_path), "--no-figures")
+        r = run_marths("run", "--controller", c["output"], "--compensation", mode, "--duration", "15", "--json", "-q",
+                       "--output", str(tmp_path), "--no-figures")
         assert r.returncode == 0, r.stderr
         runs[mode] = json.loads(r.stdout)["metrics"]["ux"]["npae_pct"]
     assert runs["none"] > 20 and runs["ff+fb"] < 1.5   # measured 23.20 % and 0.75 % (thesis 27.18 / 5.31 %)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -502,3 +503,48 @@ def _ensure_sections() -> None:
     ensure_registered()
     if "daq" not in SCHEMA:
         SCHEMA["daq"] = _daq_section()
+
+
+_UNIT = re.compile(r"(?:,|\bin)\s+(mm/s\^2|cm/s\^2|m/s\^2|in/s\^2|mm/s|kN/mm|kN\*s\^2/mm|kN|mm\^2|mm|MPa|psi|Hz|rad/s|"
+                   r"rad|deg|ms|us|s|N|m|g|%)(?=[\s;,.)]|$)")
+
+
+def _unit(key: Key) -> str | None:
+    """The unit a key's meaning names (", mm", ", s", "in Hz"), else None."""
+    if key.kind in ("bool", "str", "strlist", "table"):
+        return None
+    m = _UNIT.search(key.doc)
+    return m.group(1) if m else None
+
+
+def _jsonable(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    return value
+
+
+def key_data(key: Key) -> dict:
+    """One key as data: type, default, unit, range (text, or null), choices (or null), help."""
+    choices = key.allowed()
+    return {"type": key.kind, "default": _jsonable(copy.deepcopy(key.default)), "unit": _unit(key),
+            "range": key.range_text() or None, "choices": list(choices) if choices else None,
+            "optional": key.optional, "help": key.doc}
+
+
+def describe_data() -> dict:
+    """What ``marths config`` prints, as data (``marths config --json``): ``blocks`` -> the TOML section that
+    selects the block (setup, plant, compensation, structure, integrator) -> each registered name -> its ``keys``
+    (type, default, unit, range, help), ``doc`` and ``origin``; ``sections`` -> every section's own keys."""
+    _ensure_sections()
+    blocks: dict = {}
+    for kind in registry.KINDS:
+        sec = registry.SELECTORS[kind][0] if kind != "integrator" else "integrator"
+        blocks[sec] = {e.name: {"keys": {k: key_data(v) for k, v in e.keys.items()},
+                                "doc": e.doc.splitlines()[0] if e.doc else "", "origin": e.origin}
+                       for e in registry.entries(kind)}
+    sections = {sec: {"keys": {k: key_data(v) for k, v in keys.items()}} for sec, keys in SCHEMA.items()}
+    return {"blocks": blocks, "sections": sections, "plugin_errors": list(registry.PLUGIN_ERRORS)}

@@ -91,19 +91,21 @@ def retard(coef: np.ndarray, dt: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def _adapt_step(r, y, u, hist_r, d_r, coef, theta, coef0, box, sos, zi_y, zi_u, yf, uf, hist_y, d_y, phi, P, Pphi,
-                u_prev, scale, dt, lam, excitation, outlier, p_max, adapt, stats, run, act, known, err, dist, dist0,
-                dist_f, zi_d, gamma, dscale, win):
-    n = r.shape[0]
-    na = act.shape[0]
-    nd = dist.shape[0]
-    m = 4 * na + nd
-    # 0. the tracking of the learned DOFs over the watchdog's window
-    for a in range(na):
+def _watch_tracking(r, y, act, win):
+    """0. The tracking of the learned DOFs over the watchdog's window: win += (sum e^2, sum r^2)."""
+    for a in range(act.shape[0]):
         e = y[act[a]] - r[act[a]]
         win[0] += e * e
         win[1] += r[act[a]] * r[act[a]]
-    # 1. filter the measurement and the command it answers (the previous one)
+
+
+@njit(cache=True)
+def _regressor(y, u_prev, sos, zi_y, zi_u, yf, uf, hist_y, d_y, phi, scale, dt, act, nd, dist, dist0, dist_f, zi_d,
+               dscale, stats):
+    """1. Filter the measurement and the command it answers (the previous one), and write the regressor phi: the
+    scaled backward differences of the filtered measurement of the learned DOFs, then the filtered measured
+    disturbances. Returns the energy of the differences' part."""
+    na = act.shape[0]
     _biquad_chain(sos, zi_y, y, yf)
     _biquad_chain(sos, zi_u, u_prev, uf)
     push_derivatives(hist_y, yf, dt, d_y)
@@ -121,72 +123,110 @@ def _adapt_step(r, y, u, hist_r, d_r, coef, theta, coef0, box, sos, zi_y, zi_u, 
             energy += v * v
     for q in range(nd):
         phi[4 * na + q] = dist_f[q] * dscale[q]
-    stats[4] += 1.0
-    if adapt and stats[4] > 5.0 and na > 0:
-        run[0] = lam * run[0] + (1.0 - lam) * energy     # the regressor's mean energy over the memory
-        if energy <= excitation * run[0] or energy == 0.0:
-            stats[1] += 1.0
-        else:
-            # a-priori errors of every output row; the columns not adapted keep the initial design's part
-            e_norm = 0.0
-            for i in range(n):
-                acc = 0.0
-                for p in range(4):
-                    for a in range(na):
-                        acc += theta[i, act[a], p] * phi[p * na + a]
-                    for j in range(n):
-                        if not known[j]:
-                            continue
-                        acc += theta[i, j, p] * scale[p] * d_y[p, j]
-                for q in range(nd):
-                    acc += gamma[i, q] * phi[4 * na + q]
-                e = uf[i] - acc
-                err[i] = e
-                e_norm += e * e
-            if run[2] > 10.0 and e_norm > outlier * outlier * run[1]:
-                stats[2] += 1.0
-            else:
-                run[1] = 0.999 * run[1] + 0.001 * e_norm if run[2] > 0 else e_norm
-                run[2] += 1.0
-                denom = lam
-                for a in range(m):
-                    acc = 0.0
-                    for b in range(m):
-                        acc += P[a, b] * phi[b]
-                    Pphi[a] = acc
-                    denom += phi[a] * acc
-                for i in range(n):
-                    e = err[i]
-                    for p in range(4):
-                        for a in range(na):
-                            theta[i, act[a], p] += Pphi[p * na + a] / denom * e
-                    for q in range(nd):
-                        gamma[i, q] += Pphi[4 * na + q] / denom * e
-                tr = 0.0
-                for a in range(m):
-                    for b in range(m):
-                        P[a, b] = (P[a, b] - Pphi[a] * Pphi[b] / denom) / lam
-                    tr += P[a, a]
-                if tr > p_max:
-                    f = p_max / tr
-                    for a in range(m):
-                        for b in range(m):
-                            P[a, b] *= f
-                    stats[3] += 1.0
-                stats[0] += 1.0
-                _advance(theta, scale, dt, coef)
-                for i in range(n):
-                    for j in range(n):
-                        for p in range(4):
-                            lo = coef0[i, j, p] - box[p]
-                            hi = coef0[i, j, p] + box[p]
-                            if coef[i, j, p] < lo:
-                                coef[i, j, p] = lo
-                                stats[5] += 1.0
-                            elif coef[i, j, p] > hi:
-                                coef[i, j, p] = hi
-                                stats[5] += 1.0
-    # 2. the feedforward with the current coefficients
+    return energy
+
+
+@njit(cache=True)
+def _a_priori_errors(uf, theta, phi, scale, d_y, act, known, gamma, nd, err):
+    """The a-priori errors err of every output row (the columns not adapted keep the initial design's part);
+    returns their squared norm."""
+    n = theta.shape[0]
+    na = act.shape[0]
+    e_norm = 0.0
+    for i in range(n):
+        acc = 0.0
+        for p in range(4):
+            for a in range(na):
+                acc += theta[i, act[a], p] * phi[p * na + a]
+            for j in range(n):
+                if not known[j]:
+                    continue
+                acc += theta[i, j, p] * scale[p] * d_y[p, j]
+        for q in range(nd):
+            acc += gamma[i, q] * phi[4 * na + q]
+        e = uf[i] - acc
+        err[i] = e
+        e_norm += e * e
+    return e_norm
+
+
+@njit(cache=True)
+def _rls_update(theta, gamma, P, Pphi, phi, err, act, nd, lam, p_max, stats):
+    """One recursive-least-squares step with forgetting lam, one covariance P for every output row; the trace of
+    P kept below p_max."""
+    n = theta.shape[0]
+    na = act.shape[0]
+    m = 4 * na + nd
+    denom = lam
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += P[a, b] * phi[b]
+        Pphi[a] = acc
+        denom += phi[a] * acc
+    for i in range(n):
+        e = err[i]
+        for p in range(4):
+            for a in range(na):
+                theta[i, act[a], p] += Pphi[p * na + a] / denom * e
+        for q in range(nd):
+            gamma[i, q] += Pphi[4 * na + q] / denom * e
+    tr = 0.0
+    for a in range(m):
+        for b in range(m):
+            P[a, b] = (P[a, b] - Pphi[a] * Pphi[b] / denom) / lam
+        tr += P[a, a]
+    if tr > p_max:
+        f = p_max / tr
+        for a in range(m):
+            for b in range(m):
+                P[a, b] *= f
+        stats[3] += 1.0
+
+
+@njit(cache=True)
+def _clip_to_box(coef, coef0, box, stats):
+    """Every coefficient kept inside the box |C_ijp - C0_ijp| <= box_p about the initial design."""
+    n = coef.shape[0]
+    for i in range(n):
+        for j in range(n):
+            for p in range(4):
+                lo = coef0[i, j, p] - box[p]
+                hi = coef0[i, j, p] + box[p]
+                if coef[i, j, p] < lo:
+                    coef[i, j, p] = lo
+                    stats[5] += 1.0
+                elif coef[i, j, p] > hi:
+                    coef[i, j, p] = hi
+                    stats[5] += 1.0
+
+
+@njit(cache=True)
+def _learn(energy, uf, coef, theta, coef0, box, d_y, phi, P, Pphi, scale, dt, lam, excitation, outlier, p_max,
+           stats, run, act, known, err, nd, gamma):
+    """The guarded update of one sample: none while the test is quiet or on an outlier, else the RLS step, the
+    advance to the feedforward's coefficients and the box."""
+    run[0] = lam * run[0] + (1.0 - lam) * energy     # the regressor's mean energy over the memory
+    if energy <= excitation * run[0] or energy == 0.0:
+        stats[1] += 1.0
+        return
+    e_norm = _a_priori_errors(uf, theta, phi, scale, d_y, act, known, gamma, nd, err)
+    if run[2] > 10.0 and e_norm > outlier * outlier * run[1]:
+        stats[2] += 1.0
+        return
+    run[1] = 0.999 * run[1] + 0.001 * e_norm if run[2] > 0 else e_norm
+    run[2] += 1.0
+    _rls_update(theta, gamma, P, Pphi, phi, err, act, nd, lam, p_max, stats)
+    stats[0] += 1.0
+    _advance(theta, scale, dt, coef)
+    _clip_to_box(coef, coef0, box, stats)
+
+
+@njit(cache=True)
+def _feedforward(r, u, hist_r, d_r, coef, gamma, dscale, dist, dist0, u_prev, dt):
+    """2. The feedforward with the current coefficients, u = sum_p C_p D_p r (+ the disturbances' part)."""
+    n = r.shape[0]
+    nd = dist.shape[0]
     push_derivatives(hist_r, r, dt, d_r)
     for i in range(n):
         acc = 0.0
@@ -197,6 +237,23 @@ def _adapt_step(r, y, u, hist_r, d_r, coef, theta, coef0, box, sos, zi_y, zi_u, 
             acc += gamma[i, q] * dscale[q] * (dist[q] - dist0[q])
         u[i] = acc
         u_prev[i] = acc
+
+
+@njit(cache=True)
+def _adapt_step(r, y, u, hist_r, d_r, coef, theta, coef0, box, sos, zi_y, zi_u, yf, uf, hist_y, d_y, phi, P, Pphi,
+                u_prev, scale, dt, lam, excitation, outlier, p_max, adapt, stats, run, act, known, err, dist, dist0,
+                dist_f, zi_d, gamma, dscale, win):
+    """One sample of the adaptive feedforward: the watchdog's sums, the regressor, the guarded update, the command."""
+    na = act.shape[0]
+    nd = dist.shape[0]
+    _watch_tracking(r, y, act, win)
+    energy = _regressor(y, u_prev, sos, zi_y, zi_u, yf, uf, hist_y, d_y, phi, scale, dt, act, nd, dist, dist0,
+                        dist_f, zi_d, dscale, stats)
+    stats[4] += 1.0
+    if adapt and stats[4] > 5.0 and na > 0:
+        _learn(energy, uf, coef, theta, coef0, box, d_y, phi, P, Pphi, scale, dt, lam, excitation, outlier, p_max,
+               stats, run, act, known, err, nd, gamma)
+    _feedforward(r, u, hist_r, d_r, coef, gamma, dscale, dist, dist0, u_prev, dt)
 
 
 ADAPTIVE_FF_KEYS = {

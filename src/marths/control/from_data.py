@@ -196,99 +196,48 @@ def design_from_data(sysid: dict, params: design.LQGParameters | None = None, lt
     s = sysid
     dt = s["dt"]
     sp = s["cartesian"]
-    params = design.LQGParameters() if params is None else params
-    if ltr_q is not None:
-        if not ltr_q > 0:
-            raise DesignError(f"ltr_q = {ltr_q} must be > 0")
-        params = replace(params, q=float(ltr_q))
+    params = _lqg_parameters(params, ltr_q)
     if condition_limit is None:
         condition_limit = float(s["report"].get("truncation", {}).get("condition_limit", DEFAULT_CONDITION_LIMIT))
     if inverse not in ("auto", "spectra", "h1"):
         raise DesignError(f"inverse = '{inverse}' is not allowed (auto, spectra, h1)")
-    auto_band = isinstance(band_hz, str)
-    if auto_band and band_hz != "auto":
-        raise DesignError(f"band_hz = '{band_hz}' is not allowed ('auto' or (low, high) in Hz)")
-    bands = [(0.1, h) for h in AUTO_FF_BANDS_HZ] if auto_band else [(float(band_hz[0]), float(band_hz[1]))]
-    for lo, hi in bands:
-        if not (0 < lo < hi < 0.5 / dt):
-            raise DesignError(f"feedforward band [{lo}, {hi}] Hz is out of range (0 < low < high < {0.5 / dt} Hz)")
-    # the condensation and the estimator are chosen on the widest band
-    idx0 = sp.band(*bands[0])
-    if len(idx0) < 6:
-        raise DesignError(f"only {len(idx0)} lines of the identification lie in [{bands[0][0]}, {bands[0][1]}] Hz")
-    spb0 = sp.select(idx0)
-    H = spectra.h1(spb0)
-    keep, cond = spectra.choose_condensation(H, condense, condition_limit)
-    bias = float(np.max(1.0 - spectra.multiple_coherence(spb0)[:, keep]))
-    estimator = inverse if inverse != "auto" else ("h1" if bias > inverse_bias_limit else "spectra")
+    auto_band, bands = _ff_bands(band_hz, dt)
+    keep, cond, bias, estimator = _condensation_and_estimator(sp, bands[0], condense, condition_limit, inverse,
+                                                              inverse_bias_limit)
     # --- feedforward from the inverse FRF of the data (6.6), (6.17)-(6.18), fitted by (6.7)-(6.8) ---
-    tried = []
-    for lo, hi in bands:     # the widest band whose run-time feedforward is within ff_target_error, else the best
-        tried.append(_ff_from_data(sp, keep, lo, hi, dt, estimator))
-        if tried[-1]["fd_error"] <= ff_target_error:
-            break
-    ff = tried[-1] if tried[-1]["fd_error"] <= ff_target_error else min(tried, key=lambda t: t["fd_error"])
-    lo, hi, f, K = ff["lo"], ff["hi"], ff["f"], ff["K"]
-    coef, K_fit, K_fd = ff["coef"], ff["K_fit"], ff["K_fd"]
-    fit_error, fd_error, fd_vs_fit = ff["fit_error"], ff["fd_error"], ff["fd_vs_fit"]
-    H = spectra.h1(sp.select(sp.band(lo, hi)))
-    if not np.isfinite(coef).all():
-        raise DesignError("the feedforward fit has non-finite coefficients")
-    if fd_error > ff_error_limit:
-        why = ("the inverse needs more lead than the cubic polynomial (6.8) gives" if fit_error > fd_vs_fit else
-               "the backward differences (6.14)-(6.16) lose the polynomial's lead")
-        raise DesignError(f"feedforward is non-causal beyond the finite-difference approximation: its run-time "
-                          f"response differs from the inverse FRF of the data by {100 * fd_error:.1f} % (limit "
-                          f"{100 * ff_error_limit:.0f} %) over {lo:g}-{hi:g} Hz ({why}: polynomial fit error "
-                          f"{100 * fit_error:.1f} %, finite differences {100 * fd_vs_fit:.1f} %); narrow the band or "
-                          f"model the delay")
+    tried, ff = _feedforward(sp, keep, bands, dt, estimator, ff_target_error, ff_error_limit)
+    f, coef = ff["f"], ff["coef"]
+    H = spectra.h1(sp.select(sp.band(ff["lo"], ff["hi"])))
     # --- LQG/LTR on the identified state-space model (6.19)-(6.50), or H-infinity mixed sensitivity ---
-    model = s["model"]
-    if feedback == "lqg":
-        lqg = design.design_lqg(model, params, keep)           # raises DesignError when the loop is unstable
-        hinf = None
-    elif feedback == "hinf":
-        from types import SimpleNamespace
-
-        from .robust import hinf_mixed_sensitivity
-
-        from ..platform.signals import PLATFORM_DOFS
-
-        hinf = hinf_mixed_sensitivity(model, keep, dofs=PLATFORM_DOFS)    # the identification is Cartesian
-        lqg = SimpleNamespace(controller=hinf.controller, spectral_radius=hinf.spectral_radius)
-    else:
-        raise DesignError(f"feedback = '{feedback}' is not allowed (lqg, hinf)")
+    lqg, hinf = _feedback_design(s["model"], params, keep, feedback)
     ctrl = lqg.controller
-    A, B, C, D = s["full"]
-    dofs = s["dofs"]
-    full_d = embed(StateSpace(*zoh(A, B, C, D, dt), dt), dofs)
-    rho_full = float(np.max(np.abs(design.closed_loop_eigenvalues(full_d, ctrl))))
-    if rho_full >= 1.0:
-        raise DesignError(f"the LQG loop with the full-order identified model is unstable (spectral radius "
-                          f"{rho_full:.6f}); increase q or rho")
+    full_d, rho_full = _full_order_loop(s, dt, ctrl)
     # --- sensitivity functions (6.52)-(6.60), Figure 6.8 ---
-    f_s = np.geomspace(0.1, 0.4 / dt, 400)
-    # (over the kept DOFs: a condensed DOF is neither tracked nor regulated)
-    def kept(M):
-        return spectra.scale_frf(spectra.truncate(M, keep), keep, keep)
-
-    G = kept(_freqresp(full_d, f_s))
-    Kff = kept(finite_difference_response(coef, f_s, dt))
-    Kfb = kept(_freqresp(ctrl, f_s))
-    sens = sensitivity_functions(G, Kff, Kfb)
-    bw = _bandwidth(f_s, sens["S_ff"], tracking_tol)
-    # the same tracking error on the measured FRF, where the data are
-    Hd = kept(H)
-    Kd = kept(finite_difference_response(coef, f, dt))
-    S_ff_data = np.linalg.svd(np.eye(len(keep))[None] - Hd @ Kd, compute_uv=False)[:, 0]
-    bw_data = _bandwidth(f, S_ff_data, tracking_tol)
+    sens, f_s, bw, S_ff_data, bw_data = _sensitivities(full_d, ctrl, coef, keep, dt, H, f, tracking_tol)
     stable = bool(lqg.spectral_radius < 1.0 and rho_full < 1.0)
     summary = {"closed_loop_stable": stable, "ff_tracking_bandwidth_hz": bw, "output": None}
+    report = _design_report(
+        source=source, dt=dt, keep=keep, cond=cond, ff=ff, tried=tried, ff_error_limit=ff_error_limit,
+        auto_band=auto_band, ff_target_error=ff_target_error, estimator=estimator, inverse=inverse, bias=bias,
+        inverse_bias_limit=inverse_bias_limit, condition_limit=condition_limit, tracking_tol=tracking_tol, bw=bw,
+        bw_data=bw_data, S_ff_data=S_ff_data, feedback=feedback, hinf=hinf, params=params, lqg=lqg,
+        rho_full=rho_full, stable=stable, sens=sens, f_s=f_s)
+    sens["f_hz"] = f_s
+    inverse = {"f_hz": f, "K_data": ff["K"], "K_fit": ff["K_fit"], "K_fd": ff["K_fd"]}
+    return DesignResult(summary, report, coef, lqg, keep, sens, inverse)
+
+
+def _design_report(*, source, dt, keep, cond, ff, tried, ff_error_limit, auto_band, ff_target_error, estimator,
+                   inverse, bias, inverse_bias_limit, condition_limit, tracking_tol, bw, bw_data, S_ff_data, feedback,
+                   hinf, params, lqg, rho_full, stable, sens, f_s) -> dict:
+    """The design's numbers (:attr:`DesignResult.report`): fit errors, condensation, spectral radii, sensitivity
+    peaks, parameters (``ff``: the feedforward chosen, of the ``tried`` bands; ``lqg``: the regulator)."""
+    lo, hi, ctrl = ff["lo"], ff["hi"], lqg.controller
     pk = lambda key, a, b: float(np.max(sens[key][(f_s >= a) & (f_s <= b)]))  # noqa: E731
-    report = {
+    return {
         "source": source, "dt": dt, "band_hz": [lo, hi], "keep": [CARTESIAN_DOFS[i] for i in keep],
         "condensed": [CARTESIAN_DOFS[i] for i in range(6) if i not in keep], "condition_max": float(cond),
-        "ff_fit_error": fit_error, "ff_fd_error": fd_error, "ff_fd_vs_fit_error": fd_vs_fit,
+        "ff_fit_error": ff["fit_error"], "ff_fd_error": ff["fd_error"], "ff_fd_vs_fit_error": ff["fd_vs_fit"],
         "ff_error_limit": ff_error_limit, "ff_band_auto": auto_band, "ff_target_error": ff_target_error,
         "ff_bands_tried": [{"band_hz": [t["lo"], t["hi"]], "fd_error": t["fd_error"]} for t in tried],
         "inverse_estimator": estimator, "inverse_requested": inverse,
@@ -306,6 +255,118 @@ def design_from_data(sysid: dict, params: design.LQGParameters | None = None, lt
                               "S_ff_at_20hz": float(np.interp(20.0, f_s, sens["S_ff"]))},
         "sensitivity_units": "largest singular values, mm and deg",
     }
-    sens["f_hz"] = f_s
-    inverse = {"f_hz": f, "K_data": K, "K_fit": K_fit, "K_fd": K_fd}
-    return DesignResult(summary, report, coef, lqg, keep, sens, inverse)
+
+
+def _lqg_parameters(params, ltr_q):
+    """The LQG parameters (default Section 6.4.6's) with the LTR knob ``ltr_q`` (6.47)-(6.49) when given."""
+    params = design.LQGParameters() if params is None else params
+    if ltr_q is not None:
+        if not ltr_q > 0:
+            raise DesignError(f"ltr_q = {ltr_q} must be > 0")
+        params = replace(params, q=float(ltr_q))
+    return params
+
+
+def _ff_bands(band_hz, dt):
+    """The feedforward bands to try, widest first: ``(auto, [(lo, hi), ...])``."""
+    auto_band = isinstance(band_hz, str)
+    if auto_band and band_hz != "auto":
+        raise DesignError(f"band_hz = '{band_hz}' is not allowed ('auto' or (low, high) in Hz)")
+    bands = [(0.1, h) for h in AUTO_FF_BANDS_HZ] if auto_band else [(float(band_hz[0]), float(band_hz[1]))]
+    for lo, hi in bands:
+        if not (0 < lo < hi < 0.5 / dt):
+            raise DesignError(f"feedforward band [{lo}, {hi}] Hz is out of range (0 < low < high < {0.5 / dt} Hz)")
+    return auto_band, bands
+
+
+def _condensation_and_estimator(sp: spectra.Spectra, widest, condense, condition_limit, inverse, inverse_bias_limit):
+    """The condensation (6.17)-(6.18) and the inverse estimator, chosen on the widest band: ``(keep, condition
+    number, bias of (6.6) 1 - gamma^2, estimator)``."""
+    idx0 = sp.band(*widest)
+    if len(idx0) < 6:
+        raise DesignError(f"only {len(idx0)} lines of the identification lie in [{widest[0]}, {widest[1]}] Hz")
+    spb0 = sp.select(idx0)
+    H = spectra.h1(spb0)
+    keep, cond = spectra.choose_condensation(H, condense, condition_limit)
+    bias = float(np.max(1.0 - spectra.multiple_coherence(spb0)[:, keep]))
+    estimator = inverse if inverse != "auto" else ("h1" if bias > inverse_bias_limit else "spectra")
+    return keep, cond, bias, estimator
+
+
+def _feedforward(sp: spectra.Spectra, keep, bands, dt, estimator, ff_target_error, ff_error_limit):
+    """The feedforward of the widest band whose run-time response is within ``ff_target_error`` of the inverse FRF of
+    the data, else of the best band: ``(the bands tried, the one chosen)``; refused beyond ``ff_error_limit``."""
+    tried = []
+    for lo, hi in bands:     # the widest band whose run-time feedforward is within ff_target_error, else the best
+        tried.append(_ff_from_data(sp, keep, lo, hi, dt, estimator))
+        if tried[-1]["fd_error"] <= ff_target_error:
+            break
+    ff = tried[-1] if tried[-1]["fd_error"] <= ff_target_error else min(tried, key=lambda t: t["fd_error"])
+    lo, hi = ff["lo"], ff["hi"]
+    fit_error, fd_error, fd_vs_fit = ff["fit_error"], ff["fd_error"], ff["fd_vs_fit"]
+    if not np.isfinite(ff["coef"]).all():
+        raise DesignError("the feedforward fit has non-finite coefficients")
+    if fd_error > ff_error_limit:
+        why = ("the inverse needs more lead than the cubic polynomial (6.8) gives" if fit_error > fd_vs_fit else
+               "the backward differences (6.14)-(6.16) lose the polynomial's lead")
+        raise DesignError(f"feedforward is non-causal beyond the finite-difference approximation: its run-time "
+                          f"response differs from the inverse FRF of the data by {100 * fd_error:.1f} % (limit "
+                          f"{100 * ff_error_limit:.0f} %) over {lo:g}-{hi:g} Hz ({why}: polynomial fit error "
+                          f"{100 * fit_error:.1f} %, finite differences {100 * fd_vs_fit:.1f} %); narrow the band or "
+                          f"model the delay")
+    return tried, ff
+
+
+def _feedback_design(model: StateSpace, params, keep, feedback):
+    """The regulator: LQG/LTR (6.19)-(6.50) or H-infinity mixed sensitivity on the identified model: ``(lqg, hinf)``
+    (``lqg`` has the ``controller`` and its ``spectral_radius``; ``hinf`` None for LQG)."""
+    if feedback == "lqg":
+        lqg = design.design_lqg(model, params, keep)           # raises DesignError when the loop is unstable
+        hinf = None
+    elif feedback == "hinf":
+        from types import SimpleNamespace
+
+        from .robust import hinf_mixed_sensitivity
+
+        from ..platform.signals import PLATFORM_DOFS
+
+        hinf = hinf_mixed_sensitivity(model, keep, dofs=PLATFORM_DOFS)    # the identification is Cartesian
+        lqg = SimpleNamespace(controller=hinf.controller, spectral_radius=hinf.spectral_radius)
+    else:
+        raise DesignError(f"feedback = '{feedback}' is not allowed (lqg, hinf)")
+    return lqg, hinf
+
+
+def _full_order_loop(s: dict, dt, ctrl):
+    """The full-order identified model (ZOH, 6x6) and the spectral radius of its loop with ``ctrl``; an unstable loop
+    is refused."""
+    A, B, C, D = s["full"]
+    dofs = s["dofs"]
+    full_d = embed(StateSpace(*zoh(A, B, C, D, dt), dt), dofs)
+    rho_full = float(np.max(np.abs(design.closed_loop_eigenvalues(full_d, ctrl))))
+    if rho_full >= 1.0:
+        raise DesignError(f"the LQG loop with the full-order identified model is unstable (spectral radius "
+                          f"{rho_full:.6f}); increase q or rho")
+    return full_d, rho_full
+
+
+def _sensitivities(full_d: StateSpace, ctrl, coef, keep, dt, H, f, tracking_tol):
+    """The sensitivity functions (6.52)-(6.60) of the full-order model over 0.1 Hz to 0.4/dt and the feedforward
+    tracking bandwidth, and the same tracking error on the measured FRF ``H`` at ``f`` (where the data are) with its
+    bandwidth: ``(sensitivities, f_hz, bandwidth, S_ff on the data, its bandwidth)``."""
+    f_s = np.geomspace(0.1, 0.4 / dt, 400)
+    # (over the kept DOFs: a condensed DOF is neither tracked nor regulated)
+    def kept(M):
+        return spectra.scale_frf(spectra.truncate(M, keep), keep, keep)
+
+    G = kept(_freqresp(full_d, f_s))
+    Kff = kept(finite_difference_response(coef, f_s, dt))
+    Kfb = kept(_freqresp(ctrl, f_s))
+    sens = sensitivity_functions(G, Kff, Kfb)
+    bw = _bandwidth(f_s, sens["S_ff"], tracking_tol)
+    # the same tracking error on the measured FRF, where the data are
+    Hd = kept(H)
+    Kd = kept(finite_difference_response(coef, f, dt))
+    S_ff_data = np.linalg.svd(np.eye(len(keep))[None] - Hd @ Kd, compute_uv=False)[:, 0]
+    bw_data = _bandwidth(f, S_ff_data, tracking_tol)
+    return sens, f_s, bw, S_ff_data, bw_data

@@ -28,7 +28,6 @@ what is wrong, and go on.
 from __future__ import annotations
 
 import collections
-import copy
 import gc
 import math
 import random
@@ -956,28 +955,5 @@ def with_target(cfg: dict, target: str) -> dict:
     return cfg
 
 
-def network_plant_factory(options: dict, ctx):
-    """The registry's factory of ``[plant] model = "network"``: connect to ``options["target"]`` (one hello)."""
-    design = options["design"]
-
-    def build_design_plant(name, _design=design, _ctx=ctx):
-        from .. import registry
-        from ..config import options as block_options
-        from ..registry import BuildContext
-
-        which = name if _design == "auto" else _design
-        if which == "network" or which not in registry.names("plant"):
-            raise ConfigError(f"the network target serves plant '{which}', which is not registered here: set "
-                              "[plant.network] design = '<registered plant>', or use compensation.mode = "
-                              "'none', 'lti' or a controller file")
-        cfg = copy.deepcopy(_ctx.config)
-        cfg["plant"]["model"] = which
-        sub = BuildContext(cfg, _ctx.dt, setup=_ctx.setup, ground=_ctx.ground)
-        return registry.get("plant", which).factory(block_options(cfg, "plant", which), sub)
-
-    return NetworkPlant(options["target"], options["timeout_ms"], options["stale_limit"],
-                        options["hello_timeout_s"], design_source=None if design == "none" else build_design_plant)
-
-
 __all__ = ["NetworkPlant", "TargetServer", "ProtocolError", "NETWORK_KEYS", "VERSION", "MAGIC", "HEADER",
-           "parse_target", "with_target", "network_plant_factory", "status_text", "DEFAULT_PORT"]
+           "parse_target", "with_target", "status_text", "DEFAULT_PORT"]

@@ -17,31 +17,37 @@ and writes them to one HDF5 file (:mod:`marths.store.sysid`) with figures (:mod:
 from that file is :func:`marths.procedures.design.design_from_sysid` (algorithm: :mod:`marths.control.from_data`);
 :func:`run_with_controller` runs the Chapter 7 test with its controller file, and :func:`physical_plant_study` does all
 of it on the physical plant.
+
+The steps after the random test (fits, realization, report) are :mod:`marths.procedures.identification_models`; the
+result, :class:`~marths.sysid.result.IdentificationResult`, lives in :mod:`marths.sysid.result` (below the store and
+the report, which take it) and is importable from here as before.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..control import design
 from ..control.compensators import NoCompensation, controller_compensator
-from ..errors import ConfigError, InterlockError, MarthsError
+from ..errors import ConfigError, InterlockError
 from ..loop import HybridLoop
-from ..lti import StateSpace, embed, zoh
 from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
 from ..report.sysid import plot_conditioning, plot_tracking, sysid_figures
 from ..store.common import jsonable
 from ..store.sysid import write_sysid
 from ..substructure.prescribed import PrescribedMotion
 from ..sysid import excitation as exc
-from ..sysid import fitting, realization, spectra
+from ..sysid import spectra
+from ..sysid.result import IdentificationResult  # re-exported: its home was this module
 from ..sysid.spectra import DEFAULT_CONDITION_LIMIT
 from .design import design_from_sysid
+from .identification_models import (WelchEstimates, at_lines, fit_models, identification_report,
+                                    identification_summary, reduced_model, truth_errors)
 
 PLANTS = ("identified", "physical")
 SPECIMENS = ("linear", "steel-column", "none")
@@ -61,57 +67,8 @@ PHYSICAL_RMS = (0.2, 0.2, 0.05, 0.2, 0.2, 0.2)
 COHERENCE_LIMIT = 0.99
 #: Upper edges (Hz) of the feedforward bands that ``design_from_sysid(band_hz="auto")`` tries, widest first.
 AUTO_FF_BANDS_HZ = (20.0, 17.5, 15.0)
-
-
-@dataclass
-class IdentificationResult:
-    """What :func:`identify` returns.
-
-    Attributes
-    ----------
-    summary : the JSON object of ``marths identify --json``: ``min_multiple_coherence_0_20hz``,
-        ``condition_number_max``, ``fit`` {``max_mag_error_db``, ``max_phase_error_deg``}, ``output``
-    report : everything else worth printing (JSON-able): truncation, SISO coefficients and errors, fit errors of the
-        initial and final models, Hankel singular values and bounds, comparison with the truth when it is known,
-        timing, capacity use of the excitation
-    f_hz : (nf,) Welch frequencies; cartesian, actuator : :class:`~marths.sysid.spectra.Spectra`
-    H1, H2, Hv : (nf, 6, 6) Cartesian FRF estimates (mm, rad); coherence (nf, 6, 6); multiple_coherence (nf, 6)
-    actuator_H1 : (nf, 6, 6) actuator-space FRF; actuator_coherence : (nf, 6) multiple coherence of the strokes
-    keep : Cartesian DOFs kept by the truncation
-    siso : list of :class:`~marths.sysid.fitting.SisoFit`, one per actuator
-    mimo : :class:`~marths.sysid.fitting.MimoFit`
-    full : (A, B, C, D) continuous realization of the fit (mm, rad); reduced : BalancedTruncation (mm and deg)
-    model : discrete (ZOH) :class:`~marths.lti.StateSpace` of the reduced model, 6x6 (the LQG design plant)
-    truth : discrete StateSpace of the true plant when it is known (identified virtual LBCB), else None
-    data : the recorded channels used
-    output : HDF5 file written (or None); figures : PNG files written
-    """
-
-    summary: dict
-    report: dict
-    f_hz: np.ndarray
-    cartesian: spectra.Spectra
-    actuator: spectra.Spectra
-    H1: np.ndarray
-    H2: np.ndarray
-    Hv: np.ndarray
-    coherence: np.ndarray
-    multiple_coherence: np.ndarray
-    actuator_H1: np.ndarray
-    actuator_coherence: np.ndarray
-    keep: list
-    siso: list
-    mimo: fitting.MimoFit
-    full: tuple
-    reduced: realization.BalancedTruncation
-    model: StateSpace
-    truth: StateSpace | None
-    data: dict
-    output: Path | None = None
-    figures: list = field(default_factory=list)
-
-    def __getitem__(self, key):
-        return self.summary[key]
+#: The recorded channels an :class:`IdentificationResult` keeps (``data``).
+_DATA_CHANNELS = ("time", "command", "measured", "actuator_command", "actuator_stroke")
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -169,13 +126,6 @@ def _true_plant(plant, platform, dt, cfg):
         return None
     J = platform.actuators.jacobian(np.zeros(6))
     return design.cartesian_plant(plant.actuator_models, J, dt)
-
-
-def _scaled_realization(mimo: fitting.MimoFit):
-    """Continuous realization of the fit in mm/rad and its copy in mm/deg (for balancing)."""
-    A, B, C, D = realization.pole_residue_realization(mimo.poles, mimo.residues)
-    sc = spectra.rotation_scale(mimo.dofs)
-    return (A, B, C, D), (A, B / sc[None, :], C * sc[:, None], D * sc[:, None] / sc[None, :])
 
 
 def identify(cfg_overrides: dict | None = None, duration: float = DEFAULT_DURATION, seed: int = 0, output=None,
@@ -237,34 +187,64 @@ def identify(cfg_overrides: dict | None = None, duration: float = DEFAULT_DURATI
     -------
     IdentificationResult; ``result.summary`` is the JSON object of ``marths identify --json``.
     """
+    t_start = time.perf_counter()
+    test = _random_test(cfg_overrides, plant, specimen, plant_factory, excitation, rms, duration, settle_s, cutoff_hz,
+                        seed, nperseg, poles_per_actuator, progress)
+    cfg, dt, platform, rig = test.cfg, test.cfg["loop"]["dt"], test.platform, test.rig
+    t_run = time.perf_counter() - t_start
+    d = test.res.test_data
+    est = _welch_estimates(*_settled_records(d, int(round(settle_s / dt)), test.capacity), 1.0 / dt, test.nperseg0,
+                           nperseg == "auto", delay_samples, band_hz, fit_band_hz, condense, condition_limit,
+                           excitation, coherence_limit)
+    t0 = time.perf_counter()
+    fits = fit_models(est, platform.actuators, dt, band_hz, fit_band_hz, significance, poles_per_actuator, max_nfev,
+                      regularization)
+    t_fit = time.perf_counter() - t0
+    red = reduced_model(fits, est, order, dt, significance)
+    truth, truth_report = _truth(rig, platform, dt, cfg, plant_factory, fits, est, red.model, significance)
+    summary = identification_summary(est, fits)
+    report = identification_report(
+        est, fits, red, truth_report, plant=plant, specimen=specimen, dt=dt, duration=duration, settle_s=settle_s,
+        spec=test.spec, capacity=test.capacity, band_hz=band_hz, fit_band_hz=fit_band_hz, significance=significance,
+        regularization=regularization, condense=condense, condition_limit=condition_limit,
+        poles_per_actuator=poles_per_actuator, max_nfev=max_nfev, t_run=t_run, t_fit=t_fit, steps=test.res.steps)
+    result = IdentificationResult(summary, report, est.f, est.cart, est.act, est.H1, est.H2, est.Hv, est.coh,
+                                  est.mcoh, est.Ha, est.mcoh_a, est.keep, fits.siso, fits.mimo, red.full, red.bt,
+                                  red.model, truth, {k: d[k] for k in _DATA_CHANNELS})
+    if write:
+        _write_files(result, cfg, output, figures, store_data)
+    report["timing_s"]["total"] = time.perf_counter() - t_start
+    return result
+
+
+@dataclass
+class _RandomTest:
+    """The random test as run: the configuration, its platform, the plant tested, the excitation, its use of the
+    platform's capacities, the loop's result and the first Welch segment length."""
+
+    cfg: dict
+    platform: object
+    rig: object
+    spec: exc.ExcitationSpec
+    capacity: dict
+    res: object
+    nperseg0: int
+
+
+def _random_test(cfg_overrides, plant, specimen, plant_factory, excitation, rms, duration, settle_s, cutoff_hz, seed,
+                 nperseg, poles_per_actuator, progress) -> _RandomTest:
+    """Build the configuration's blocks and play the random targets (Section 5.6.1) through the hybrid loop with
+    prescribed motion and no compensation (u = r)."""
     from .hybrid_test import build
 
-    t_start = time.perf_counter()
     blocks = build(None, _overrides(cfg_overrides, plant, specimen))
     cfg = blocks.config
     dt = cfg["loop"]["dt"]
     platform = blocks.platform
-    if plant_factory is not None:
-        rig = plant_factory(cfg, platform, dt)
-    elif specimen == "none":
-        rig = _bare_physical_plant(cfg, platform, dt)
-    else:
-        rig = blocks.plant
-    if not (isinstance(poles_per_actuator, (int, np.integer)) and 1 <= poles_per_actuator <= 8):
-        raise ConfigError(f"poles_per_actuator = {poles_per_actuator!r} must be an integer in 1..8")
-    auto_seg = nperseg == "auto"
-    if not auto_seg and not (isinstance(nperseg, (int, np.integer)) and nperseg >= 64):
-        raise ConfigError(f"nperseg = {nperseg!r} must be 'auto' or an integer >= 64")
-    nperseg0 = DEFAULT_NPERSEG if auto_seg else int(nperseg)
+    rig = _test_rig(blocks, cfg, dt, plant_factory, specimen)
+    nperseg0 = _first_nperseg(nperseg, poles_per_actuator)
     rms = default_rms(plant, specimen) if rms is None else rms
-    rms_mm_deg = np.where(exc._ROT, np.degrees(exc.rms_vector(rms)), exc.rms_vector(rms))
-    if np.any(rms_mm_deg <= 0):
-        raise ConfigError(f"excitation rms of {DOF_NAMES[int(np.argmin(rms_mm_deg))]} is 0: every DOF must be excited "
-                          f"(the input spectral matrix must be invertible, 5.45); excite a constrained DOF with a "
-                          f"small amplitude instead (PHYSICAL_RMS: u_z 0.05 mm)")
-    spec = exc.ExcitationSpec(kind=excitation, duration_s=float(duration) + float(settle_s), dt=dt,
-                              cutoff_hz=float(cutoff_hz), rms=tuple(float(v) for v in rms_mm_deg), seed=int(seed),
-                              period_samples=nperseg0)
+    spec = _excitation_spec(rms, excitation, duration, settle_s, dt, cutoff_hz, seed, nperseg0)
     U = exc.make_excitation(spec)
     capacity = exc.check_capacities(U, platform, dt)
     limits = platform.actuators.stroke_range
@@ -273,14 +253,65 @@ def identify(cfg_overrides: dict | None = None, duration: float = DEFAULT_DURATI
     res = loop.run()
     if res.aborted or res.steps != len(U):
         raise InterlockError(f"identification run stopped after {res.steps} of {len(U)} steps: {res.abort_reason}")
-    t_run = time.perf_counter() - t_start
-    k0 = int(round(settle_s / dt))
-    d = res.test_data
+    return _RandomTest(cfg, platform, rig, spec, capacity, res, nperseg0)
+
+
+def _test_rig(blocks, cfg, dt, plant_factory, specimen):
+    """The plant of the random test: ``plant_factory``'s, the physical bare platform (``specimen="none"``), or the
+    configuration's."""
+    if plant_factory is not None:
+        return plant_factory(cfg, blocks.platform, dt)
+    if specimen == "none":
+        return _bare_physical_plant(cfg, blocks.platform, dt)
+    return blocks.plant
+
+
+def _first_nperseg(nperseg, poles_per_actuator) -> int:
+    """The Welch segment length of the first estimate (checking it and ``poles_per_actuator``)."""
+    if not (isinstance(poles_per_actuator, (int, np.integer)) and 1 <= poles_per_actuator <= 8):
+        raise ConfigError(f"poles_per_actuator = {poles_per_actuator!r} must be an integer in 1..8")
+    auto_seg = nperseg == "auto"
+    if not auto_seg and not (isinstance(nperseg, (int, np.integer)) and nperseg >= 64):
+        raise ConfigError(f"nperseg = {nperseg!r} must be 'auto' or an integer >= 64")
+    return DEFAULT_NPERSEG if auto_seg else int(nperseg)
+
+
+def _excitation_spec(rms, excitation, duration, settle_s, dt, cutoff_hz, seed, nperseg0) -> exc.ExcitationSpec:
+    """The excitation of the random test (Section 5.6.1), every DOF excited (the input spectral matrix must be
+    invertible, 5.45)."""
+    rms_mm_deg = np.where(exc._ROT, np.degrees(exc.rms_vector(rms)), exc.rms_vector(rms))
+    if np.any(rms_mm_deg <= 0):
+        raise ConfigError(f"excitation rms of {DOF_NAMES[int(np.argmin(rms_mm_deg))]} is 0: every DOF must be excited "
+                          f"(the input spectral matrix must be invertible, 5.45); excite a constrained DOF with a "
+                          f"small amplitude instead (PHYSICAL_RMS: u_z 0.05 mm)")
+    return exc.ExcitationSpec(kind=excitation, duration_s=float(duration) + float(settle_s), dt=dt,
+                              cutoff_hz=float(cutoff_hz), rms=tuple(float(v) for v in rms_mm_deg), seed=int(seed),
+                              period_samples=nperseg0)
+
+
+def _truth(rig, platform, dt, cfg, plant_factory, fits, est, model, significance):
+    """The true plant when it is known (the identified virtual LBCB, no ``plant_factory``) and the errors of the
+    estimate and the model against it: ``(truth, report)``, or ``(None, None)``."""
+    truth = _true_plant(rig, platform, dt, cfg) if plant_factory is None else None
+    if truth is None:
+        return None, None
+    return truth, truth_errors(truth, rig.actuator_models, fits, est, model, significance)
+
+
+def _settled_records(d, k0, capacity):
+    """The records from sample ``k0`` on: Cartesian command and measurement, actuator command and stroke (and the
+    load cells' peaks into ``capacity``)."""
     u, y = d["command"][k0:], d["measured"][k0:]
     q, s_ = d["actuator_command"][k0:], d["actuator_stroke"][k0:]
     if "load_cell" in d:
         capacity["load_cell_peak_kN"] = np.max(np.abs(d["load_cell"][k0:]), axis=0).tolist()
-    fs = 1.0 / dt
+    return u, y, q, s_
+
+
+def _welch_estimates(u, y, q, s_, fs, nperseg0, auto_seg, delay_samples, band_hz, fit_band_hz, condense,
+                     condition_limit, excitation, coherence_limit) -> WelchEstimates:
+    """Welch spectra, FRF estimates and coherences of the records (5.44)-(5.67) and the truncation (5.6.3); with
+    ``auto_seg``, half the segment length when the kept outputs' multiple coherence falls below ``coherence_limit``."""
     if delay_samples == "auto":
         dl_c = spectra.estimate_delay(u, y, fs, min(nperseg0, len(u) // 2, 4096))
         dl_a = spectra.estimate_delay(q, s_, fs, min(nperseg0, len(u) // 2, 4096))
@@ -314,138 +345,18 @@ def identify(cfg_overrides: dict | None = None, duration: float = DEFAULT_DURATI
                           f"{fit_band_hz}); lengthen the record or nperseg")
     sv = spectra.singular_values(spectra.scale_frf(H1))
     cond = sv[:, 0] / sv[:, -1]
-    keep = trunc["keep"]
-
-    # --- SISO fits, actuator space (5.6.4) ---
-    t0 = time.perf_counter()
-    names = list(platform.actuators.names)
-    siso = [fitting.fit_siso(f, Ha[:, i, i], mcoh_a[:, i], 0, int(poles_per_actuator), dt, fit_band_hz)
-            for i in range(len(names))]
-    J = platform.actuators.jacobian(np.zeros(6))
-    # --- MIMO fit, Cartesian space (5.75), (5.78), (5.121)-(5.123) ---
-    P0, R0 = fitting.similarity_model([fitting.stabilized(m) for m in siso], J, keep)
-    Hk = spectra.truncate(H1, keep)
-    mimo = fitting.fit_mimo(f, Hk, mcoh[:, keep], P0, R0, keep, dt, fit_band_hz, max_nfev=int(max_nfev),
-                            regularization=regularization)
-    fb = f[band]
-    fit_err = fitting.entry_errors(mimo.response(fb), Hk[band], significance, keep)
-    init_err = fitting.entry_errors(mimo.initial_response(fb), Hk[band], significance, keep)
-    fit_err_15 = fitting.entry_errors(mimo.response(f[cart.band(band_hz[0], 15.0)]),
-                                      Hk[cart.band(band_hz[0], 15.0)], significance, keep)
-    t_fit = time.perf_counter() - t0
-    # --- realization, balanced truncation, ZOH (5.5, 5.6.6) ---
-    full, full_s = _scaled_realization(mimo)
-    r = mimo.n_poles if order is None else int(order)
-    bt = realization.balanced_truncation(*full_s, order=min(r, full[0].shape[0]))
-    sc = spectra.rotation_scale(keep)
-    Ar, Br, Cr, Dr = bt.A, bt.B * sc[None, :], bt.C / sc[:, None], bt.D / sc[:, None] * sc[None, :]
-    if not realization.is_stable(Ar):
-        raise MarthsError("the reduced model is unstable (balanced truncation of a stable fit should not be)")
-    f_chk = np.linspace(0.0, 0.5 / dt, 1001)
-    Gf = realization.continuous_freqresp(*full_s, f_chk)
-    Gr = realization.continuous_freqresp(bt.A, bt.B, bt.C, bt.D, f_chk)
-    err_hinf = float(np.max(np.linalg.svd(Gf - Gr, compute_uv=False)[:, 0]))
-    model = embed(StateSpace(*zoh(Ar, Br, Cr, Dr, dt), dt), keep)
-    model_err = fitting.entry_errors(spectra.truncate(model.freqresp(fb), keep), Hk[band], significance, keep)
-
-    # --- truth, when it is known ---
-    truth = _true_plant(rig, platform, dt, cfg) if plant_factory is None else None
-    truth_report = None
-    if truth is not None:
-        T = truth.freqresp(fb)
-        e_est = fitting.entry_errors(H1[band], T, significance)
-        e_fit = fitting.entry_errors(spectra.truncate(model.freqresp(fb), keep), spectra.truncate(T, keep),
-                                     significance, keep)
-        coefs = []
-        for fit, m in zip(siso, rig.actuator_models):
-            ce = fit.coefficient_errors(m.num, m.den)
-            coefs.append({"actuator": m.name, "equation": m.equation,
-                          "max_abs_pct": 100 * ce["max_abs"],
-                          "den_pct": (100 * ce["den"]).tolist(), "num_pct": (100 * ce["num"]).tolist()})
-        truth_report = {
-            "frf": _err_pct(e_est),
-            "model": _err_pct(e_fit),
-            "siso_coefficients": coefs,
-            "siso_max_coefficient_error_pct": float(max(c["max_abs_pct"] for c in coefs)),
-        }
-    mc_min = float(np.min(mcoh[band]))
-    summary = {
-        "min_multiple_coherence_0_20hz": mc_min,
-        "condition_number_max": float(np.max(cond[band])),
-        "fit": {"max_mag_error_db": fit_err["max_mag_db"], "max_phase_error_deg": fit_err["max_phase_deg"]},
-        "output": None,
-    }
-    report = {
-        "plant": plant, "specimen": specimen, "dt": dt, "duration_s": float(duration), "settle_s": float(settle_s),
-        "excitation": spec.as_dict(), "capacity": capacity,
-        "welch": {"nperseg": cart.nperseg, "noverlap": cart.noverlap, "window": cart.window,
-                  "n_averages": cart.n_averages, "resolution_hz": float(f[1]), "delay_samples_cartesian": dl_c,
-                  "delay_samples_actuator": dl_a, "nperseg_choice": seg_reason},
-        "band_hz": list(band_hz), "fit_band_hz": list(fit_band_hz), "significance": significance,
-        "regularization": regularization,
-        "min_multiple_coherence_per_dof": {n: float(v) for n, v in zip(DOF_NAMES, np.min(mcoh[band], axis=0))},
-        "min_actuator_coherence": {n: float(v) for n, v in zip(names, np.min(mcoh_a[band], axis=0))},
-        "truncation": {"keep": [DOF_NAMES[i] for i in keep], "dropped": trunc["dropped"],
-                       "condition_max_before": trunc["condition_max_before"],
-                       "condition_max_after": trunc["condition_max_after"], "condense": condense,
-                       "condition_limit": condition_limit, "weakest_dof": trunc["weakest_dof"],
-                       "weakest_dof_input_share": trunc["weakest_dof_input_share"],
-                       "weakest_dof_output_share": trunc["weakest_dof_output_share"],
-                       "uz_share_of_weak_direction_min": {
-                           "input": float(np.min(trunc["weak_input_share"][:, 2])),
-                           "output": float(np.min(trunc["weak_output_share"][:, 2]))},
-                       "condition_number_at_hz": _at_lines(f[band], trunc["condition_before"]),
-                       "condition_number_after_at_hz": _at_lines(f[band], trunc["condition_after"])},
-        "siso": [{"actuator": n, "num": fit.num.tolist(), "den": fit.den.tolist(), "dc_gain": fit.dc_gain,
-                  "mag_error_db": fit.mag_error_db, "phase_error_deg": fit.phase_error_deg, "stable": fit.stable}
-                 for n, fit in zip(names, siso)],
-        "mimo": {"n_poles": mimo.n_poles, "denominator_degree": mimo.n_poles,
-                 "numerator_degree": mimo.n_poles - 1, "stable": mimo.stable, "nfev": mimo.nfev,
-                 "poles_per_actuator": int(poles_per_actuator), "max_nfev": int(max_nfev),
-                 "dofs": [DOF_NAMES[i] for i in keep],
-                 "fit_error": _err_pct(fit_err), "initial_error": _err_pct(init_err),
-                 "fit_error_0_15hz": _err_pct(fit_err_15, per_entry=True, dofs=keep),
-                 "reduced_model_error": _err_pct(model_err)},
-        "realization": {"states_full": int(full[0].shape[0]), "states_reduced": int(bt.order),
-                        "hsv": bt.hsv.tolist(), "hsv_units": "mm and deg",
-                        "lower_bound": bt.lower_bound, "upper_bound": bt.upper_bound,
-                        "hinf_error_estimate": err_hinf, "stable": True},
-        "truth": truth_report,
-        "timing_s": {"run": t_run, "fits": t_fit},
-        "steps": res.steps,
-    }
-    result = IdentificationResult(summary, report, f, cart, act, H1, H2, Hv, coh, mcoh, Ha, mcoh_a, keep, siso, mimo,
-                                  full, bt, model, truth,
-                                  {k: d[k] for k in ("time", "command", "measured", "actuator_command",
-                                                     "actuator_stroke")})
-    if write:
-        out = Path(output) if output is not None else Path(cfg["output"]["dir"]) / "sysid.h5"
-        want_fig = cfg["output"]["figures"] if figures is None else bool(figures)
-        summary["output"] = str(out)
-        result.output = write_sysid(out, result, cfg, store_data)
-        if want_fig:
-            result.figures = sysid_figures(result, out.with_suffix(""))
-    report["timing_s"]["total"] = time.perf_counter() - t_start
-    return result
+    return WelchEstimates(cart, act, f, band, fit_band, H1, H2, Hv, coh, mcoh, Ha, mcoh_a, trunc, trunc["keep"], cond,
+                          dl_c, dl_a, seg_reason)
 
 
-def _err_pct(e: dict, per_entry: bool = False, dofs=None) -> dict:
-    """Per-entry error summary in percent and degrees (significant entries) and the matrix error; with
-    ``per_entry`` also the largest error of every significant entry, ``{"out<-in": [dB, deg]}``."""
-    out = {"max_mag_error_db": e["max_mag_db"], "max_mag_error_pct": float(100 * (10 ** (e["max_mag_db"] / 20) - 1)),
-           "max_phase_error_deg": e["max_phase_deg"], "max_rel_matrix_error_pct": 100 * e["max_rel_matrix"],
-           "max_rel_diagonal_error_pct": 100 * e["max_rel_diag"],
-           "entries_counted": int(np.sum(np.any(e["significant"], axis=0)))}
-    if per_entry:
-        names = [DOF_NAMES[i] for i in (range(e["mag_db"].shape[0]) if dofs is None else dofs)]
-        out["entries"] = {f"{names[i]}<-{names[j]}": [float(e["mag_db"][i, j]), float(e["phase_deg"][i, j])]
-                          for i in range(len(names)) for j in range(len(names)) if np.isfinite(e["mag_db"][i, j])}
-    return out
-
-
-def _at_lines(f, v, at_hz=(0.5, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0)) -> dict:
-    """Values of a curve at the lines nearest to ``at_hz`` (those inside the band of ``f``)."""
-    return {f"{a:g}": float(v[int(np.argmin(np.abs(f - a)))]) for a in at_hz if f[0] - 0.5 <= a <= f[-1] + 0.5}
+def _write_files(result: IdentificationResult, cfg, output, figures, store_data) -> None:
+    """Write the identification file (default ``<output.dir>/sysid.h5``) and, when asked, its figures."""
+    out = Path(output) if output is not None else Path(cfg["output"]["dir"]) / "sysid.h5"
+    want_fig = cfg["output"]["figures"] if figures is None else bool(figures)
+    result.summary["output"] = str(out)
+    result.output = write_sysid(out, result, cfg, store_data)
+    if want_fig:
+        result.figures = sysid_figures(result, out.with_suffix(""))
 
 
 def run_with_controller(controller, mode: str = "ff+fb", config=None, overrides: dict | None = None,
@@ -499,8 +410,6 @@ def physical_plant_study(output_dir, duration: float = DEFAULT_DURATION, seed: i
     ``sysid_physical_tracking.png`` (:func:`~marths.report.sysid.plot_tracking`), and
     ``sysid_physical_study.json`` (the returned numbers) into ``output_dir``.
     """
-    from .hybrid_test import run as model_based_run
-
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     base = {"output": {"dir": str(out)}, "loop": {"seed": int(seed)}}
@@ -517,57 +426,11 @@ def physical_plant_study(output_dir, duration: float = DEFAULT_DURATION, seed: i
     band = rod.cartesian.band(*rod.report["band_hz"])
     fb = rod.f_hz[band]
     cond_ident = spectra.condition_number(spectra.scale_frf(ident_model.freqresp(fb)))
-
-    def ident_summary(r):
-        t = r.report["truncation"]
-        return {"condition_number_max": r.summary["condition_number_max"],
-                "condition_number_at_hz": t["condition_number_at_hz"],
-                "condition_number_after_truncation_max": t["condition_max_after"], "keep": t["keep"],
-                "weakest_dof": t["weakest_dof"], "weakest_dof_input_share": t["weakest_dof_input_share"],
-                "weakest_dof_output_share": t["weakest_dof_output_share"],
-                "min_multiple_coherence_per_dof": r.report["min_multiple_coherence_per_dof"],
-                "uz_gain_at_hz": _at_lines(r.f_hz[band], np.abs(r.H1[band, 2, 2])),
-                "nperseg": r.report["welch"]["nperseg"], "n_averages": r.report["welch"]["n_averages"],
-                "load_cell_peak_kN": r.report["capacity"].get("load_cell_peak_kN"),
-                "velocity_utilisation": r.report["capacity"]["velocity_utilisation"]}
-
     res = {"duration_s": float(duration), "seed": int(seed),
            "identified_plant": {"condition_number_max": float(np.max(cond_ident))},
-           "bare": ident_summary(bare), "rod": ident_summary(rod),
-           "fit": {"n_poles": rod.mimo.n_poles, "dofs": rod.report["mimo"]["dofs"],
-                   "residues_shape": list(rod.mimo.residues.shape),
-                   "states_full": rod.report["realization"]["states_full"],
-                   "states_reduced": rod.report["realization"]["states_reduced"],
-                   "fit_error_0_20hz": rod.report["mimo"]["fit_error"],
-                   "fit_error_0_15hz": rod.report["mimo"]["fit_error_0_15hz"],
-                   "initial_error_0_20hz": rod.report["mimo"]["initial_error"],
-                   "reduced_model_error_0_20hz": rod.report["mimo"]["reduced_model_error"],
-                   "siso": [{k: a[k] for k in ("actuator", "mag_error_db", "phase_error_deg", "dc_gain")}
-                            for a in rod.report["siso"]]},
-           "design": {k: d.report[k] for k in ("keep", "band_hz", "ff_bands_tried", "inverse_estimator",
-                                               "inverse_bias_max", "ff_fit_error", "ff_fd_error",
-                                               "ff_tracking_bandwidth_hz", "ff_tracking_bandwidth_data_hz",
-                                               "lqg_states", "closed_loop_spectral_radius",
-                                               "closed_loop_spectral_radius_full_model", "sensitivity_peaks")},
-           "chapter7": []}
-    traces = {}
-    for rec, scale in records:
-        for sp in specimens:
-            o = {"plant": {"model": "physical"}, "specimen": {"model": sp},
-                 "record": {"name": rec, "scale": float(scale)}, "loop": {"seed": int(seed)}}
-            row = {"record": rec, "scale": float(scale), "specimen": sp}
-            for mode in ("none", "ff", "ff+fb"):
-                r = run_with_controller(d.output, mode, overrides=o)
-                m = r["summary"]["metrics"]["ux"]
-                row[mode] = {"npae_pct": m["npae_pct"], "nrmse_pct": m["nrmse_pct"], "aborted": r["aborted"]}
-                if (rec, scale, sp) == (records[0][0], records[0][1], specimens[0]):
-                    traces[mode] = (r["data"]["time"], r["data"]["target"][:, 0], r["data"]["measured"][:, 0])
-                if mode != "none":
-                    mb = model_based_run(None, json.loads(json.dumps({**o, "compensation": {"mode": mode}})),
-                                         write=False)
-                    row[mode + " (identified models)"] = {"npae_pct": mb.metrics["ux"]["npae_pct"],
-                                                          "nrmse_pct": mb.metrics["ux"]["nrmse_pct"]}
-            res["chapter7"].append(row)
+           "bare": _study_identification(bare, band), "rod": _study_identification(rod, band),
+           "fit": _study_fit(rod), "design": {k: d.report[k] for k in _STUDY_DESIGN_KEYS}, "chapter7": []}
+    res["chapter7"], traces = _study_chapter7(d.output, records, specimens, seed)
     if figures:
         res["figures"] = [str(p) for p in rod.figures + d.figures]
         res["figures"].append(str(plot_conditioning(
@@ -582,3 +445,66 @@ def physical_plant_study(output_dir, duration: float = DEFAULT_DURATION, seed: i
                                                 f"controller designed from data")))
     (out / "sysid_physical_study.json").write_text(json.dumps(res, indent=1, default=jsonable))
     return res
+
+
+#: The design's numbers that :func:`physical_plant_study` reports.
+_STUDY_DESIGN_KEYS = ("keep", "band_hz", "ff_bands_tried", "inverse_estimator", "inverse_bias_max", "ff_fit_error",
+                      "ff_fd_error", "ff_tracking_bandwidth_hz", "ff_tracking_bandwidth_data_hz", "lqg_states",
+                      "closed_loop_spectral_radius", "closed_loop_spectral_radius_full_model", "sensitivity_peaks")
+
+
+def _study_identification(r: IdentificationResult, band) -> dict:
+    """The numbers of one identification that :func:`physical_plant_study` reports (``band``: the lines of its
+    band)."""
+    t = r.report["truncation"]
+    return {"condition_number_max": r.summary["condition_number_max"],
+            "condition_number_at_hz": t["condition_number_at_hz"],
+            "condition_number_after_truncation_max": t["condition_max_after"], "keep": t["keep"],
+            "weakest_dof": t["weakest_dof"], "weakest_dof_input_share": t["weakest_dof_input_share"],
+            "weakest_dof_output_share": t["weakest_dof_output_share"],
+            "min_multiple_coherence_per_dof": r.report["min_multiple_coherence_per_dof"],
+            "uz_gain_at_hz": at_lines(r.f_hz[band], np.abs(r.H1[band, 2, 2])),
+            "nperseg": r.report["welch"]["nperseg"], "n_averages": r.report["welch"]["n_averages"],
+            "load_cell_peak_kN": r.report["capacity"].get("load_cell_peak_kN"),
+            "velocity_utilisation": r.report["capacity"]["velocity_utilisation"]}
+
+
+def _study_fit(rod: IdentificationResult) -> dict:
+    """The fit and the realization of the rod's identification that :func:`physical_plant_study` reports."""
+    return {"n_poles": rod.mimo.n_poles, "dofs": rod.report["mimo"]["dofs"],
+            "residues_shape": list(rod.mimo.residues.shape),
+            "states_full": rod.report["realization"]["states_full"],
+            "states_reduced": rod.report["realization"]["states_reduced"],
+            "fit_error_0_20hz": rod.report["mimo"]["fit_error"],
+            "fit_error_0_15hz": rod.report["mimo"]["fit_error_0_15hz"],
+            "initial_error_0_20hz": rod.report["mimo"]["initial_error"],
+            "reduced_model_error_0_20hz": rod.report["mimo"]["reduced_model_error"],
+            "siso": [{k: a[k] for k in ("actuator", "mag_error_db", "phase_error_deg", "dc_gain")}
+                     for a in rod.report["siso"]]}
+
+
+def _study_chapter7(controller, records, specimens, seed):
+    """The Chapter 7 test on the physical plant with the controller file ``controller`` (``none``/``ff``/``ff+fb``)
+    and, for comparison, with the compensator designed from the identified models, for each (record, scale) and
+    specimen: ``(rows, traces)``, the u_x traces those of the first record and specimen."""
+    from .hybrid_test import run as model_based_run
+
+    rows, traces = [], {}
+    for rec, scale in records:
+        for sp in specimens:
+            o = {"plant": {"model": "physical"}, "specimen": {"model": sp},
+                 "record": {"name": rec, "scale": float(scale)}, "loop": {"seed": int(seed)}}
+            row = {"record": rec, "scale": float(scale), "specimen": sp}
+            for mode in ("none", "ff", "ff+fb"):
+                r = run_with_controller(controller, mode, overrides=o)
+                m = r["summary"]["metrics"]["ux"]
+                row[mode] = {"npae_pct": m["npae_pct"], "nrmse_pct": m["nrmse_pct"], "aborted": r["aborted"]}
+                if (rec, scale, sp) == (records[0][0], records[0][1], specimens[0]):
+                    traces[mode] = (r["data"]["time"], r["data"]["target"][:, 0], r["data"]["measured"][:, 0])
+                if mode != "none":
+                    mb = model_based_run(None, json.loads(json.dumps({**o, "compensation": {"mode": mode}})),
+                                         write=False)
+                    row[mode + " (identified models)"] = {"npae_pct": mb.metrics["ux"]["npae_pct"],
+                                                          "nrmse_pct": mb.metrics["ux"]["nrmse_pct"]}
+            rows.append(row)
+    return rows, traces

@@ -600,7 +600,7 @@ def _section_compensator(rec: dict, d: dict, cfg: dict, info: dict) -> str:
 def _thesis_reference(cfg: dict, info: dict):
     """(table name, NPAE, NRMSE) of thesis Table 7.2/7.3 when the run is that scenario (platform setup, all of El
     Centro at 3 or 10 %, a compensation mode of the table)."""
-    from ..cli import THESIS_TABLE_7_2, THESIS_TABLE_7_3
+    from ..metrics.thesis import THESIS_TABLE_7_2, THESIS_TABLE_7_3
 
     if (_get(info, "setup", "kind", default="platform") != "platform" or info.get("record") != "elcentro_1940_ns"
             or _get(cfg, "record", "duration") is not None or _get(cfg, "compensation", "controller")):

@@ -12,11 +12,11 @@ import numpy as np
 
 from ..platform.geometry import CARTESIAN_DOFS
 from ..sysid import spectra
+from ..sysid.result import IdentificationResult
 from .figures import _pyplot, save_figure
 
 if TYPE_CHECKING:
     from ..control.from_data import DesignResult
-    from ..procedures.identification import IdentificationResult
 
 
 def _label(i, kind):

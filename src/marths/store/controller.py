@@ -4,18 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._version import __version__
 from .common import FORMAT_VERSION, KIND_CONTROLLER, dataset, jsonable, open_h5
 
-if TYPE_CHECKING:
-    from ..control.from_data import DesignResult
 
-
-def write_controller(path, result: DesignResult) -> Path:
+# ``result`` is a :class:`marths.control.from_data.DesignResult`, named by a string: the store sits below control.
+def write_controller(path, result: "DesignResult") -> Path:  # noqa: F821
     """Controller file: datasets ``ff_coef`` (6, 6, 4), ``lqg_A``, ``lqg_B``, ``lqg_C``, ``keep``; group
     ``sensitivity`` (f_hz and the curves); root attributes ``kind`` ("marths-controller"), ``format_version``,
     ``dt``, ``marths_version``, ``summary`` and ``meta`` (JSON, the design report)."""

@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._version import __version__
 from ..lti import StateSpace
 from ..sysid import fitting, spectra
+from ..sysid.result import IdentificationResult
 from .common import FORMAT_VERSION, KIND_SYSID, dataset, jsonable, open_h5
-
-if TYPE_CHECKING:
-    from ..procedures.identification import IdentificationResult
 
 
 def write_sysid(path, result: IdentificationResult, cfg: dict, store_data: bool = True) -> Path:

@@ -445,22 +445,8 @@ def fit_mimo(f_hz, frf, weight, initial_poles, initial_residues=None, dofs=None,
     """
     if not 0.0 <= min_damping < 1.0:
         raise ValueError(f"min_damping = {min_damping} must lie in [0, 1)")
-    f = np.asarray(f_hz, float)
-    H = np.asarray(frf, complex)
-    nf, p, m = H.shape
-    dofs = list(range(p)) if dofs is None else list(dofs)
-    W = np.ones((nf, p)) if weight is None else np.clip(np.asarray(weight, float), 0.0, None)
-    sel = f > 0
-    if band_hz is not None:
-        sel &= (f >= band_hz[0]) & (f <= band_hz[1])
-    f, H, W = f[sel], H[sel], W[sel]
-    nf = len(f)
-    sc = rotation_scale(dofs)
-    Hs = H * sc[None, :, None] / sc[None, None, :]
-    smax = np.linalg.svd(Hs, compute_uv=False)[:, 0]
-    Wl = W / smax[:, None] ** 2
-    sw = np.sqrt(Wl)                                        # (nf, p)
-
+    f, H, W, dofs, sc, Hs, sw = _weighted_lines(f_hz, frf, weight, dofs, band_hz)
+    p, m = H.shape[1:]
     real0, upper0 = _split_poles(initial_poles)
     if np.any(real0 >= 0) or np.any(upper0.real >= 0):
         raise ValueError("the starting poles must be stable")
@@ -472,54 +458,17 @@ def fit_mimo(f_hz, frf, weight, initial_poles, initial_residues=None, dofs=None,
     else:
         c_prior = np.zeros((nr + 2 * npair, p, m))
     lam = float(regularization)
-    theta0 = np.concatenate([np.log(-real0), np.log(-upper0.real), np.log(upper0.imag)])
-
-    # the log-magnitudes are held in a wide range (0.01 rad/s to ten times the Nyquist frequency): a pole the data
-    # do not need would otherwise run away to infinity (exp overflow); inside the range nothing changes
-    w_hi = 10 * np.pi / dt if dt else 1e6
-    lo_t, hi_t = np.log(1e-2), np.log(w_hi)
-    theta0 = np.clip(theta0, lo_t, hi_t)
-
-    # complex pairs keep a damping ratio of at least min_damping: a pair outside the fitted band would otherwise
-    # drift onto the imaginary axis (an undamped mode the data do not see, fatal to a regulator designed on it)
-    log_r = np.log(min_damping / np.sqrt(1.0 - min_damping**2)) if min_damping > 0 else -np.inf
-
-    def poles_of(theta):
-        theta = np.clip(theta, lo_t, hi_t)
-        beta = theta[nr + npair:]
-        alpha = np.maximum(theta[nr:nr + npair], beta + log_r)
-        real = -np.exp(theta[:nr])
-        upper = -np.exp(alpha) + 1j * np.exp(beta)
-        return real, upper
-
-    def solve(theta):
-        real, upper = poles_of(theta)
-        Phi = _basis(real, upper, f, dt)                    # (nf, nb)
-        nb = Phi.shape[1]
-        coef = np.empty((nb, p, m))
-        res = np.empty((2 * nf + (nb if lam > 0 else 0), p, m))
-        for i in range(p):
-            A = Phi * sw[:, i:i + 1]
-            Ar = np.vstack([A.real, A.imag])
-            rhs = Hs[:, i, :] * sw[:, i:i + 1]
-            br = np.vstack([rhs.real, rhs.imag])
-            if lam > 0:
-                # Tikhonov: pull the residues the data do not determine towards the starting model
-                mu = lam * np.linalg.norm(Ar, 2)
-                Ar = np.vstack([Ar, mu * np.eye(nb)])
-                br = np.vstack([br, mu * c_prior[:, i, :]])
-            c = np.linalg.lstsq(Ar, br, rcond=None)[0]
-            coef[:, i, :] = c
-            res[:, i, :] = Ar @ c - br
-        return coef, res
+    bounded = _BoundedPoles(nr, npair, dt, min_damping)
+    theta0 = np.clip(np.concatenate([np.log(-real0), np.log(-upper0.real), np.log(upper0.imag)]), bounded.lo,
+                     bounded.hi)
 
     def resid(theta):
-        return solve(theta)[1].ravel()
+        return _residues_for_poles(*bounded.poles(theta), f, dt, Hs, sw, lam, c_prior)[1].ravel()
 
     sol = optimize.least_squares(resid, theta0, method="trf", x_scale="jac", xtol=1e-10, ftol=1e-10,
                                  max_nfev=max_nfev)
-    real, upper = poles_of(sol.x)
-    coef, _ = solve(sol.x)
+    real, upper = bounded.poles(sol.x)
+    coef, _ = _residues_for_poles(real, upper, f, dt, Hs, sw, lam, c_prior)
     Rs = _coefficients_to_residues(coef, nr, npair)
     R = Rs / sc[None, :, None] * sc[None, None, :]          # back to mm and rad
     poles = _all_poles(real, upper)
@@ -529,3 +478,72 @@ def fit_mimo(f_hz, frf, weight, initial_poles, initial_residues=None, dofs=None,
     R0 = np.asarray(initial_residues)[order0] if len(initial_residues) == len(P0) else initial_residues
     return MimoFit(poles, R, dofs, dt, f, H, W, P0, R0, float(2 * sol.cost), int(sol.nfev),
                    {"status": int(sol.status), "message": str(sol.message)})
+
+
+def _weighted_lines(f_hz, frf, weight, dofs, band_hz):
+    """The lines of a fit (5.78) and their weights: ``(f, H, W, dofs, sc, Hs, sw)`` with ``H`` the data (mm, rad),
+    ``W`` the weights of the output rows, ``sc`` the mm/deg scale of the DOFs, ``Hs`` the data in mm and deg and
+    ``sw`` (nf, p) the square roots of the weights relative to sigma_max(H)^2 at each line."""
+    f = np.asarray(f_hz, float)
+    H = np.asarray(frf, complex)
+    nf, p, m = H.shape
+    dofs = list(range(p)) if dofs is None else list(dofs)
+    W = np.ones((nf, p)) if weight is None else np.clip(np.asarray(weight, float), 0.0, None)
+    sel = f > 0
+    if band_hz is not None:
+        sel &= (f >= band_hz[0]) & (f <= band_hz[1])
+    f, H, W = f[sel], H[sel], W[sel]
+    sc = rotation_scale(dofs)
+    Hs = H * sc[None, :, None] / sc[None, None, :]
+    smax = np.linalg.svd(Hs, compute_uv=False)[:, 0]
+    sw = np.sqrt(W / smax[:, None] ** 2)                    # (nf, p)
+    return f, H, W, dofs, sc, Hs, sw
+
+
+class _BoundedPoles:
+    """The nonlinear parameters of the fit: theta = (log -p for the real poles, log -Re p and log Im p for the upper
+    members of the pairs), every pole stable by construction."""
+
+    def __init__(self, n_real: int, n_pairs: int, dt: float | None, min_damping: float):
+        self.n_real, self.n_pairs = n_real, n_pairs
+        # the log-magnitudes are held in a wide range (0.01 rad/s to ten times the Nyquist frequency): a pole the data
+        # do not need would otherwise run away to infinity (exp overflow); inside the range nothing changes
+        w_hi = 10 * np.pi / dt if dt else 1e6
+        self.lo, self.hi = np.log(1e-2), np.log(w_hi)
+        # complex pairs keep a damping ratio of at least min_damping: a pair outside the fitted band would otherwise
+        # drift onto the imaginary axis (an undamped mode the data do not see, fatal to a regulator designed on it)
+        self.log_r = np.log(min_damping / np.sqrt(1.0 - min_damping**2)) if min_damping > 0 else -np.inf
+
+    def poles(self, theta):
+        """The real poles and the upper members of the pairs of ``theta``."""
+        nr, npair = self.n_real, self.n_pairs
+        theta = np.clip(theta, self.lo, self.hi)
+        beta = theta[nr + npair:]
+        alpha = np.maximum(theta[nr:nr + npair], beta + self.log_r)
+        real = -np.exp(theta[:nr])
+        upper = -np.exp(alpha) + 1j * np.exp(beta)
+        return real, upper
+
+
+def _residues_for_poles(real, upper, f, dt, Hs, sw, lam, c_prior):
+    """The linear half of the variable projection: for given poles, the residue coefficients (nb, p, m) of every
+    output row by weighted least squares (pulled towards ``c_prior`` when ``lam`` > 0), and the residuals."""
+    nf, p, m = Hs.shape
+    Phi = _basis(real, upper, f, dt)                    # (nf, nb)
+    nb = Phi.shape[1]
+    coef = np.empty((nb, p, m))
+    res = np.empty((2 * nf + (nb if lam > 0 else 0), p, m))
+    for i in range(p):
+        A = Phi * sw[:, i:i + 1]
+        Ar = np.vstack([A.real, A.imag])
+        rhs = Hs[:, i, :] * sw[:, i:i + 1]
+        br = np.vstack([rhs.real, rhs.imag])
+        if lam > 0:
+            # Tikhonov: pull the residues the data do not determine towards the starting model
+            mu = lam * np.linalg.norm(Ar, 2)
+            Ar = np.vstack([Ar, mu * np.eye(nb)])
+            br = np.vstack([br, mu * c_prior[:, i, :]])
+        c = np.linalg.lstsq(Ar, br, rcond=None)[0]
+        coef[:, i, :] = c
+        res[:, i, :] = Ar @ c - br
+    return coef, res

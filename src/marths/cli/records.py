@@ -1,0 +1,170 @@
+"""``marths inspect``, ``marths plot``, ``marths report``, ``marths capacity`` and ``marths config``: what a
+stored file holds — its kind, channels and metrics, its figures, its report (docs/report.md), the flow demand of a
+recorded run — and every key a configuration file may hold."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import _emit, _say, _writes
+
+
+# ---------------------------------------------------------------------------------------------------------- capacity
+def cmd_capacity(args) -> int:
+    """Flow demand against the pump and each servo-valve's capacity (thesis 7.24-7.30) from a recorded run."""
+    from ..metrics.capacity import capacity_analysis
+    from ..report.capacity import plot_capacity
+    from ..store import read_run
+    from ..store.naming import free_path
+
+    rec = read_run(args.run)  # a missing file, another kind of file: one line (a MarthsError)
+    res = capacity_analysis(rec)
+    fig = None
+    if not (args.no_figures or args.no_figure):
+        if args.figure:
+            path = Path(args.figure)
+        else:
+            folder = Path(args.output) if args.output else Path(args.run).parent
+            path = folder / f"{args.name or Path(args.run).stem + '_capacity'}.png"
+        fig = plot_capacity(rec["data"], None, free_path(path, args.overwrite), Path(args.run).stem)
+    ok = not res["exceeds_pump"]
+    if args.json:
+        _emit("capacity", {k: res[k] for k in ("peak_total_demand_lpm", "pump_capacity_lpm", "exceeds_pump",
+                                                "actuators")},
+              output=fig, files=[fig], config=rec.get("config"), passed=ok)
+        return 0 if ok else 1
+    print(f"Flow demand of {args.run}")
+    print(f"  total: peak {res['peak_total_demand_lpm']:.2f} lpm against the pump's {res['pump_capacity_lpm']:.2f} lpm"
+          f" -> {'EXCEEDS the pump' if res['exceeds_pump'] else 'within the pump'}")
+    print(f"  {'actuator':<9} {'peak demand lpm':>16} {'min capacity lpm':>17} {'saturated':>10}")
+    for name, a in res["actuators"].items():
+        print(f"  {name:<9} {a['peak_demand_lpm']:16.2f} {a['min_capacity_lpm']:17.2f} "
+              f"{100 * a['saturated_fraction']:9.2f}%")
+    if fig:
+        print(f"  figure: {fig}")
+    return 0 if ok else 1
+
+
+# ------------------------------------------------------------------------------------- inspect, plot, report, config
+def cmd_inspect(args) -> int:
+    """What a marths file is: kind, status, configuration, channels, samples, metrics, figures."""
+    from ..store.inspect import format_inspect, inspect
+
+    d = inspect(args.file)
+    if args.json:
+        _emit("inspect", d, output=None, config=d.get("config"))
+        return 0
+    print(format_inspect(d))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    """Re-plot a stored record (time histories, SSP, hysteresis, tracking error, FRF)."""
+    from ..report.plot import plot_record
+
+    channels = None
+    if args.channels:
+        channels = [c for part in args.channels for c in part.split(",") if c]
+    files = plot_record(args.file, args.kind, channels, args.output, args.name)
+    if args.json:
+        _emit("plot", {"kind": args.kind, "figures": [str(f) for f in files]}, output=files[0] if files else None,
+              files=files)
+        return 0
+    for f in files:
+        print(f"  figure: {f}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    """One self-contained HTML report per run record (and its PDF where a converter is installed): docs/report.md."""
+    from ..report.runreport import write_reports
+
+    res = write_reports(args.runs, output=args.output, name=args.name, overwrite=args.overwrite, pdf=args.pdf,
+                        figures=not args.no_figures, say=lambda s: _say(args, s))
+    reps = res["reports"]
+    if args.json:
+        _emit("report", {"reports": reps, "pdf": res["pdf"]}, output=reps[0]["html"], files=res["files"],
+              config={"runs": [r["run"] for r in reps], "pdf": args.pdf, "figures": not args.no_figures},
+              timing={"wall_s": res["seconds"], "report_s": [r["seconds"] for r in reps]})
+        return 0
+    for r in reps:
+        print(f"  report of {r['run']} ({r['status']}): {r['html']}" + (f"  PDF: {r['pdf']}" if r["pdf"] else ""))
+    return 0
+
+
+def cmd_config(args) -> int:
+    from ..config import describe, describe_data
+
+    if args.json:
+        _emit("config", describe_data())
+        return 0
+    print(describe())
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------------------- parsers
+def add_capacity_command(sub) -> None:
+    """``marths capacity``: flow demand of a recorded run."""
+    cp = sub.add_parser("capacity", help="flow demand vs pump and valve capacity of a recorded run (7.24-7.30)",
+                        description="The flow each servo-valve and the pump must deliver for a recorded run (thesis "
+                        "eqs. 7.24-7.30), against their capacities; best on a physical-plant run.")
+    cp.add_argument("run", help="HDF5 record of a run")
+    cp.add_argument("--figure", help=argparse.SUPPRESS)      # the old spelling of --output/--name
+    cp.add_argument("--no-figure", action="store_true", help=argparse.SUPPRESS)
+    _writes(cp, "the figure", default_dir="the record's folder")
+    cp.set_defaults(func=cmd_capacity)
+
+
+def add_inspect_command(sub) -> None:
+    """``marths inspect``: what a marths file is."""
+    ins = sub.add_parser("inspect", help="what a marths file is: kind, status, configuration, channels, metrics",
+                         description="Print what a marths file (run record, identification, controller or "
+                         "calibration file) is: kind, status and reason, configuration, channels with their units "
+                         "and columns, samples, metrics, figures.")
+    ins.add_argument("file", help="a file written by marths")
+    ins.add_argument("--json", action="store_true", help="print one JSON object on stdout (docs/cli.md)")
+    ins.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr")
+    ins.set_defaults(func=cmd_inspect)
+
+
+def add_plot_command(sub) -> None:
+    """``marths plot``: re-plot a stored record."""
+    pl = sub.add_parser("plot", help="re-plot a stored record (time, ssp, hysteresis, error, frf)",
+                        description="Re-plot any stored run: time histories of chosen channels, synchronization "
+                        "subspace plots, hysteresis of the specimen, tracking error, frequency response.")
+    pl.add_argument("file", help="a run record (or an identification file, --kind frf)")
+    pl.add_argument("--kind", choices=("time", "ssp", "hysteresis", "error", "frf"), default="time",
+                    help="what to plot (default time)")
+    pl.add_argument("--channels", nargs="+", help="channels (or channel:column) for --kind time")
+    _writes(pl, "the figures", default_dir="the record's folder", figures=False)
+    pl.set_defaults(func=cmd_plot)
+
+
+def add_report_command(sub) -> None:
+    """``marths report``: the HTML report of each run record."""
+    rp = sub.add_parser("report", help="one self-contained HTML report per run record (and PDF where Chromium is "
+                        "installed)", description="Write the report of each test: one self-contained HTML file "
+                        "(figures embedded, no external resource; readable on screen and printed) with the status and "
+                        "the abort reason, configuration, plant, compensator, the tracking table with the thesis's "
+                        "indices, every figure, timing and deadline statistics, interlock events and the state "
+                        "trail; and its PDF where a headless Chromium is on PATH (docs/report.md).")
+    rp.add_argument("runs", nargs="+", metavar="RUN.h5", help="run records (one report each)")
+    rp.add_argument("--pdf", action=argparse.BooleanOptionalAction, default=None, help="--pdf: also print each "
+                    "report to PDF (exit 1 when no chromium, chromium-browser or google-chrome is on PATH); "
+                    "--no-pdf: HTML only; default: a PDF where one is found")
+    rp.add_argument("--no-figures", action="store_true", help="embed no figures (a quick report of the numbers)")
+    _writes(rp, "the reports (<record stem>_report.html)", default_dir="the record's folder", figures=False)
+    rp.set_defaults(func=cmd_report)
+
+
+def add_config_command(sub) -> None:
+    """``marths config``: every configuration key."""
+    c = sub.add_parser("config", help="every configuration key with its default and allowed range",
+                       description="Print every configuration key with its default, unit and allowed range, and "
+                       "every registered setup, plant, substructure, compensator and integrator with its options.")
+    c.add_argument("--json", action="store_true",
+                   help="print one JSON object on stdout (docs/cli.md): 'blocks' ({section: {name: {keys}}}, every "
+                   "registered block with its declared keys: type, default, unit, range, choices, help) and "
+                   "'sections' (the keys of every section)")
+    c.set_defaults(func=cmd_config)
