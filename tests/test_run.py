@@ -11,7 +11,6 @@ import marths
 from marths.config import load_config
 from marths.procedures.hybrid_test import build
 from marths.loop import HybridLoop
-from marths.records import load_record, prepare_record
 from marths.store import read_run
 
 
@@ -214,10 +213,24 @@ def test_python_api_summary_has_the_cli_json_shape(elcentro10):
 
 
 def test_ground_motion_fed_to_the_loop_is_the_scaled_record(elcentro10):
-    r = elcentro10["none"]
-    ag = prepare_record(load_record("elcentro_1940_ns"), 0.001, 0.1)
-    assert r.test_data["ground_accel"].shape == (len(ag), 1)
-    assert np.array_equal(r.test_data["ground_accel"][:, 0], ag)
+    """The loop's ground motion against the record file itself, read here with numpy (not marths.records): the
+    values in g at 0.02 s, linearly interpolated at every millisecond, times 0.1 and the standard gravity
+    9.80665 m/s^2 in mm/s^2. Its peak is 10 % of the file's 0.3487 g (the file's header; Table 7.1 prints 341.69
+    cm/s^2 for the record)."""
+    from pathlib import Path
+
+    import marths as pkg
+
+    f = Path(pkg.__file__).parent / "data" / "ground_motions" / "elcentro_1940_ns.txt"
+    g = np.loadtxt(f, comments="#")
+    t_file = 0.02 * np.arange(g.size)
+    t = np.arange(round((g.size - 1) * 0.02 / 0.001) + 1) * 0.001
+    expected = 0.1 * 9806.65 * np.interp(t, t_file, g)
+    got = elcentro10["none"].test_data["ground_accel"]
+    assert got.shape == (t.size, 1) == (53741, 1)
+    # interpolation in another order of operations: equal to round-off (measured 0 mm/s^2)
+    assert np.abs(got[:, 0] - expected).max() < 1e-9
+    assert np.abs(got).max() == pytest.approx(0.1 * 0.3487 * 9806.65, rel=2e-4)
 
 
 def test_calibration_file_corrects_the_rig_it_was_measured_on(tmp_path):

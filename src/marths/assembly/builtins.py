@@ -120,6 +120,11 @@ def lti_compensator(options, ctx):
 
 
 # ---------------------------------------------------------------------------------------------------- the table
+def _first_line(fn) -> str:
+    """The first line of a factory's docstring (its one-line description in ``marths config``)."""
+    return (fn.__doc__ or "").split("\n")[0]
+
+
 def builtins() -> list[Builtin]:
     """Every built-in block, in the order ``marths config`` lists them."""
     from ..control.adaptive import COMPENSATORS as ADAPTIVE
@@ -136,8 +141,8 @@ def builtins() -> list[Builtin]:
 
     rows = [Builtin("setup", name, f, keys, doc) for name, (f, keys, doc) in SETUP_KINDS.items()]
     rows += [
-        Builtin("plant", "identified", identified_plant, {}, identified_plant.__doc__.split("\n")[0]),
-        Builtin("plant", "physical", physical_plant, physical_keys(), physical_plant.__doc__.split("\n")[0]),
+        Builtin("plant", "identified", identified_plant, {}, _first_line(identified_plant)),
+        Builtin("plant", "physical", physical_plant, physical_keys(), _first_line(physical_plant)),
         Builtin("plant", "lti", lti_plant, LTI_PLANT_KEYS, "any SISO/MIMO LTI model of command -> displacement "
                 "with a specimen and control-structure interaction"),
         Builtin("plant", "network", network_plant, NETWORK_KEYS, "a plant served in another process or on a lab's "

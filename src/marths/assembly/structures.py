@@ -17,6 +17,8 @@ with the ground forcing of the reference mass, and the measured force takes the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..errors import ConfigError
@@ -191,7 +193,7 @@ def substructure_factory(options, ctx):
 
 
 #: name -> (factory, option keys, one-line description), registered by marths.assembly.builtins
-SUBSTRUCTURES = {
+SUBSTRUCTURES: dict[str, tuple[Callable, dict, str]] = {
     "sdof": (substructure_factory, {}, "the Chapter 7 SDOF (7.5)-(7.21)"),
     "shear-building": (substructure_factory, {}, "n-story shear building, linear, bilinear or Bouc-Wen stories"),
     "matrices": (substructure_factory, {}, "M, K (C) from a file or from the configuration"),

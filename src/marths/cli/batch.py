@@ -118,7 +118,15 @@ def cmd_benchmark(args) -> int:
 # ---------------------------------------------------------------------------------------------------------- campaign
 def cmd_campaign(args) -> int:
     """Many runs of one test over grids and Monte-Carlo draws, on dask.distributed (docs/campaigns.md)."""
+    import importlib.util
+
     from ..errors import ConfigError
+
+    needed = ("pandas", "pyarrow") + (() if args.workers == 0 else ("distributed",))   # --workers 0: no Dask
+    missing = [m for m in needed if importlib.util.find_spec(m) is None]
+    if missing:   # the campaign stack is the optional extra 'campaign' (a run needs none of it)
+        raise ConfigError(f"marths campaign needs {', '.join(missing)}: pip install 'marths[campaign]' "
+                          "(the test extra includes it)")
     from ..procedures.campaign import run_campaign
 
     if args.workers is not None and args.workers < 0:
