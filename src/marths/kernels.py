@@ -1,4 +1,9 @@
-"""Small compiled kernels shared by the blocks' run-time code (numba, no allocation)."""
+"""Small compiled kernels shared by the blocks' run-time code (numba, no allocation).
+
+:func:`ss_output` and :func:`ss_advance` are the one run-time discrete state-space kernel (y = C x + D w;
+x <- A x + B w): the LTI compensator, the LQG feedback of ff+fb and the LTI plant step through them, each in its own
+order (output first for a compensator, state first for the plant's output after the step).
+"""
 
 from __future__ import annotations
 
@@ -47,3 +52,30 @@ def dense_solve(M, rhs, x, rel):
             acc -= M[r, k] * x[k]
         x[r] = acc / M[r, r]
     return True
+
+
+@njit(cache=True)
+def ss_output(C, D, x, w, y):
+    """y = C x + D w (a ``D`` with no columns, e.g. ``C[:, :0]``: y = C x, a strictly proper system)."""
+    for i in range(C.shape[0]):
+        acc = 0.0
+        for k in range(x.shape[0]):
+            acc += C[i, k] * x[k]
+        for k in range(D.shape[1]):
+            acc += D[i, k] * w[k]
+        y[i] = acc
+
+
+@njit(cache=True)
+def ss_advance(A, B, x, w, xn):
+    """x <- A x + B w (``xn``: scratch of x's size, holding the new state as well)."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += A[i, k] * x[k]
+        for k in range(B.shape[1]):
+            acc += B[i, k] * w[k]
+        xn[i] = acc
+    for i in range(n):
+        x[i] = xn[i]

@@ -1,4 +1,13 @@
-"""Small linear-system helpers shared by the plant models and the compensator design (no run-time use)."""
+"""The linear layer's helpers shared by the plant models, the identification and the compensator design (no
+run-time use).
+
+python-control's ``StateSpace``/``TransferFunction`` are the design-time type at every block boundary (``lti()``,
+``design_model()``). :class:`StateSpace` here is the one adapter where marths needs more than python-control gives
+cheaply: a discrete system as four arrays with an exact, vectorised frequency response, what the feedforward fit and
+the LQG design iterate over. :func:`evaluate` is the one frequency-response evaluator of a state-space system, used
+by :class:`StateSpace`, the identification (:func:`marths.sysid.realization.continuous_freqresp`) and the robustness
+analyses (``marths.control.robust_analysis``, ``marths.control.from_data``).
+"""
 
 from __future__ import annotations
 
@@ -22,14 +31,40 @@ class StateSpace:
     def n_states(self) -> int:
         return self.A.shape[0]
 
-    def freqresp(self, f_hz) -> np.ndarray:
-        """Frequency response G(e^{j omega dt}) at ``f_hz``: array (nf, n_out, n_in)."""
-        z = np.exp(2j * np.pi * np.asarray(f_hz, float) * self.dt)
-        n = self.n_states
-        out = np.empty((len(z), self.C.shape[0], self.B.shape[1]), complex)
-        for k, zk in enumerate(z):
-            out[k] = self.C @ np.linalg.solve(zk * np.eye(n) - self.A, self.B) + self.D
-        return out
+    def freqresp(self, f_hz, cond_limit: float | None = None) -> np.ndarray:
+        """Frequency response G(e^{j omega dt}) at ``f_hz``: array (nf, n_out, n_in), one solve per frequency
+        (``cond_limit``: through the eigenvectors of A when they are better conditioned than that, :func:`evaluate`)."""
+        return evaluate(self.A, self.B, self.C, self.D, unit_circle(f_hz, self.dt), cond_limit)
+
+
+def unit_circle(f_hz, dt: float) -> np.ndarray:
+    """z = e^{j 2 pi f dt} at the frequencies ``f_hz`` (Hz) of a system sampled at ``dt`` (s)."""
+    return np.exp(2j * np.pi * np.asarray(f_hz, float) * dt)
+
+
+def evaluate(A, B, C, D, points, cond_limit: float | None = None) -> np.ndarray:
+    """C (p I - A)^-1 B + D at each complex point p of ``points`` (s = j w for a continuous system, z = e^{j w dt},
+    :func:`unit_circle`, for a discrete one): array (n_points, n_out, n_in).
+
+    ``cond_limit`` None: one exact solve per point. A number: when A is diagonalizable with eigenvectors V of
+    condition number below it, through one eigen-decomposition, C V diag(1 / (p - lambda)) V^-1 B + D (hundreds of
+    points for the cost of one), else the solves. A system without states is its D at every point.
+    """
+    A, B, C, D = (np.asarray(M) for M in (A, B, C, D))
+    points = np.asarray(points)
+    n = A.shape[0]
+    if n == 0:
+        return np.broadcast_to(D.astype(complex), (len(points),) + D.shape).copy()
+    if cond_limit is not None:
+        lam, V = np.linalg.eig(A)
+        if np.linalg.cond(V) < cond_limit:
+            CV, WB = C @ V, np.linalg.solve(V, B)
+            return np.einsum("pk,fk,km->fpm", CV, 1.0 / (points[:, None] - lam[None, :]), WB) + D
+    eye = np.eye(n)
+    out = np.empty((len(points), C.shape[0], B.shape[1]), complex)
+    for k, pk in enumerate(points):
+        out[k] = C @ np.linalg.solve(pk * eye - A, B) + D
+    return out
 
 
 def scaled_realization(num, den):

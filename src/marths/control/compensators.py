@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..blocks import Signals
+from ..kernels import ss_advance, ss_output
 from ..platform.signals import PLATFORM_DOFS
 from ..errors import ConfigError
 
@@ -60,22 +61,9 @@ def _feedforward(r, hist, coef, dt, d, u):
 
 @njit(cache=True)
 def _state_space_step(A, B, C, x, xn, e, y):
-    """y = C x; x <- A x + B e (strictly proper discrete system)."""
-    n = A.shape[0]
-    for i in range(C.shape[0]):
-        acc = 0.0
-        for k in range(n):
-            acc += C[i, k] * x[k]
-        y[i] = acc
-    for i in range(n):
-        acc = 0.0
-        for k in range(n):
-            acc += A[i, k] * x[k]
-        for k in range(B.shape[1]):
-            acc += B[i, k] * e[k]
-        xn[i] = acc
-    for i in range(n):
-        x[i] = xn[i]
+    """y = C x; x <- A x + B e (strictly proper discrete system; :mod:`marths.kernels`)."""
+    ss_output(C, C[:, :0], x, e, y)
+    ss_advance(A, B, x, e, xn)
 
 
 @njit(cache=True)

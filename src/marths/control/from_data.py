@@ -93,14 +93,8 @@ def sensitivity_functions(G: np.ndarray, K_ff: np.ndarray, K_fb: np.ndarray) -> 
 
 def _freqresp(ss: StateSpace, f_hz) -> np.ndarray:
     """Frequency response of a discrete StateSpace through its eigen-decomposition (falls back to solves when the
-    eigenvectors are ill-conditioned)."""
-    lam, V = np.linalg.eig(ss.A)
-    if np.linalg.cond(V) > 1e8:
-        return ss.freqresp(f_hz)
-    CV = ss.C @ V
-    WB = np.linalg.solve(V, ss.B)
-    z = np.exp(2j * np.pi * np.asarray(f_hz, float) * ss.dt)
-    return np.einsum("pk,fk,km->fpm", CV, 1.0 / (z[:, None] - lam[None, :]), WB) + ss.D
+    eigenvectors are ill-conditioned; :func:`marths.lti.evaluate`)."""
+    return ss.freqresp(f_hz, cond_limit=1e8)
 
 
 def _bandwidth(f, s, tol):

@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from ..blocks import Signals
+from ..kernels import ss_advance, ss_output
 from ..errors import ConfigError
 
 
@@ -25,29 +26,13 @@ def _control():
 
 @njit(cache=True)
 def _lti_step(A, B, C, D, x, xn, w, r, y, u):
-    """w = [r; y]; u = C x + D w; x <- A x + B w."""
+    """w = [r; y]; u = C x + D w; x <- A x + B w (:mod:`marths.kernels`)."""
     n = r.shape[0]
     for j in range(n):
         w[j] = r[j]
         w[n + j] = y[j]
-    ns = A.shape[0]
-    nw = w.shape[0]
-    for i in range(C.shape[0]):
-        acc = 0.0
-        for k in range(ns):
-            acc += C[i, k] * x[k]
-        for k in range(nw):
-            acc += D[i, k] * w[k]
-        u[i] = acc
-    for i in range(ns):
-        acc = 0.0
-        for k in range(ns):
-            acc += A[i, k] * x[k]
-        for k in range(nw):
-            acc += B[i, k] * w[k]
-        xn[i] = acc
-    for i in range(ns):
-        x[i] = xn[i]
+    ss_output(C, D, x, w, u)
+    ss_advance(A, B, x, w, xn)
 
 
 def named_lti(A, B, C, D, dt, dofs: Signals):

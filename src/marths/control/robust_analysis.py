@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import DesignError
-from ..lti import StateSpace
+from ..lti import StateSpace, evaluate
 from .robust_perturbed import PerturbedPlant
 from .robust_weights import output_scales
 
@@ -45,18 +45,9 @@ def _as_abcd(sys):
 
 
 def _freqresp(A, B, C, D, z) -> np.ndarray:
-    """C (z I - A)^-1 B + D at each z: (nf, p, m)."""
-    n = A.shape[0]
-    if n == 0:
-        return np.broadcast_to(D.astype(complex), (len(z),) + D.shape).copy()
-    # one eigen-decomposition instead of a solve per frequency when A is diagonalizable and well conditioned
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e6:
-        Bt = np.linalg.solve(V, B)
-        Ct = C @ V
-        return np.einsum("pk,fk,km->fpm", Ct, 1.0 / (z[:, None] - lam[None, :]), Bt) + D
-    eye = np.eye(n)
-    return np.array([C @ np.linalg.solve(zk * eye - A, B) + D for zk in z])
+    """C (z I - A)^-1 B + D at each z: (nf, p, m) (:func:`marths.lti.evaluate`, through the eigenvectors of A when
+    their condition number is below 1e6)."""
+    return evaluate(A, B, C, D, z, cond_limit=1e6)
 
 
 def loop_eigenvalues(plant, controller) -> np.ndarray:

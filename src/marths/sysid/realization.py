@@ -19,24 +19,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import control
 import numpy as np
 from scipy import linalg
 
+from ..lti import evaluate
+
 
 def continuous_freqresp(A, B, C, D, f_hz) -> np.ndarray:
-    """C (j w I - A)^-1 B + D at ``f_hz``: (nf, p, m)."""
-    A, B, C, D = (np.asarray(M) for M in (A, B, C, D))
-    s = 2j * np.pi * np.asarray(f_hz, float)
-    n = A.shape[0]
-    # one eigen-decomposition when A is diagonalizable with well-conditioned eigenvectors, else one solve per line
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
-        CV, WB = C @ V, np.linalg.solve(V, B)
-        return np.einsum("pk,fk,km->fpm", CV, 1.0 / (s[:, None] - lam[None, :]), WB) + D
-    out = np.empty((len(s), C.shape[0], B.shape[1]), complex)
-    for k, sk in enumerate(s):
-        out[k] = C @ np.linalg.solve(sk * np.eye(n) - A, B) + D
-    return out
+    """C (j w I - A)^-1 B + D at ``f_hz``: (nf, p, m) (:func:`marths.lti.evaluate`, through the eigenvectors of A
+    when their condition number is below 1e8)."""
+    return evaluate(A, B, C, D, 2j * np.pi * np.asarray(f_hz, float), cond_limit=1e8)
 
 
 def is_stable(A, dt: float | None = None, margin: float = 0.0) -> bool:
@@ -106,11 +99,14 @@ def pole_residue_realization(poles, residues, D=None, tol: float = 1e-8):
 
 
 def gramians(A, B, C) -> tuple[np.ndarray, np.ndarray]:
-    """Controllability X_c (5.100) and observability Y_o (5.98) gramians of a stable (A, B, C)."""
+    """Controllability X_c (5.100) and observability Y_o (5.98) gramians of a stable (A, B, C): python-control's
+    ``gram`` (SLICOT SB03MD: A X + X A^T + B B^T = 0, A^T Y + Y A + C^T C = 0), symmetrized (the same as scipy's
+    Lyapunov solver to 2e-15 relative on the coupled actuator models)."""
     if not is_stable(A):
         raise ValueError("gramians need a stable A (Hurwitz)")
-    Xc = linalg.solve_continuous_lyapunov(A, -B @ B.T)
-    Yo = linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
+    A, B, C = (np.asarray(M, float) for M in (A, B, C))
+    sys = control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])))
+    Xc, Yo = np.asarray(control.gram(sys, "c")), np.asarray(control.gram(sys, "o"))
     return 0.5 * (Xc + Xc.T), 0.5 * (Yo + Yo.T)
 
 
@@ -121,7 +117,10 @@ def _psd_factor(X):
 
 
 def hankel_singular_values(A, B, C) -> np.ndarray:
-    """sigma_i = sqrt(lambda_i(Y_o X_c)) (5.106), largest first."""
+    """sigma_i = sqrt(lambda_i(Y_o X_c)) (5.106), largest first: the singular values of Lo^T Lc (Lc Lc^T = X_c,
+    Lo Lo^T = Y_o). Not python-control's ``hsvd``, which takes the square roots of the eigenvalues of the product
+    X_c Y_o: on a 108-state realization of the actuator models in an ill-conditioned basis it loses the small values
+    (1e-4 relative error on the 18th, against 1.2e-7 here; tests/test_sysid.py)."""
     Xc, Yo = gramians(A, B, C)
     Lc, Lo = _psd_factor(Xc), _psd_factor(Yo)
     return np.linalg.svd(Lo.T @ Lc, compute_uv=False)
@@ -155,6 +154,11 @@ def balanced_truncation(A, B, C, D=None, order: int | None = None, tol: float | 
     clustered poles are accurate to about 1e-8 relative, so smaller values are numerically zero).
     With Lc Lc^T = X_c, Lo Lo^T = Y_o and Lo^T Lc = U Sigma V^T, the balancing projections are T = Lc V_r Sigma_r^-1/2 and T^-1 = Sigma_r^-1/2 U_r^T Lo^T,
     so that A_r = T^-1 A T, B_r = T^-1 B, C_r = C T, D_r = D.
+
+    Not python-control's ``balred`` (SLICOT AB09AD, the same square-root method: the reduced models' frequency
+    responses agree with these to 2e-14 of the full model's peak on the coupled actuator models), because AB09AD
+    silently returns fewer states than asked when some Hankel singular values are below its own tolerance (asked for
+    7 states of a system whose minimal order is 6, it returns 6), and a requested ``order`` is kept here.
     """
     A, B, C = (np.asarray(M, float) for M in (A, B, C))
     D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D, float)
