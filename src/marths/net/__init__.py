@@ -1,1 +1,2 @@
-"""Connections to other processes and machines: the OpenFresco site protocol (openfresco), the network plant (udp)."""
+"""Connections to other processes and machines: the OpenFresco site protocol (openfresco) and the network plant
+(udp: the client; wire: its UDP message; server: the target; options: ``[plant.network]``)."""

@@ -47,6 +47,8 @@ RESPONSES = ("disp", "vel", "accel", "force", "time")
 SIZES_BYTES = 11 * 4
 #: the largest dataSize accepted (doubles per message): a guard against a garbage sizes message
 MAX_DATA_SIZE = 1 << 16
+#: the socket option that turns delayed ACKs off, where the platform has one (Linux); None elsewhere
+_TCP_QUICKACK = getattr(socket, "TCP_QUICKACK", None)
 
 
 class ProtocolError(MarthsError):
@@ -129,8 +131,8 @@ class SiteConnection:
         self.sock = sock
         self.timeout_s = float(timeout_s)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)     # no Nagle: ~40 ms a step otherwise
-        if hasattr(socket, "TCP_QUICKACK"):
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_QUICKACK, 1)
+        if _TCP_QUICKACK is not None:
+            sock.setsockopt(socket.IPPROTO_TCP, _TCP_QUICKACK, 1)
         sock.settimeout(self.timeout_s)
         self.sizes: Sizes | None = None
         self._dtype = np.dtype("<f8")
@@ -150,9 +152,9 @@ class SiteConnection:
             if n == 0:
                 raise ClientGone("the client closed the connection" + (" in the middle of a message" if got else ""))
             got += n
-        if hasattr(socket, "TCP_QUICKACK"):
+        if _TCP_QUICKACK is not None:
             try:
-                self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_QUICKACK, 1)   # no delayed ACK either
+                self.sock.setsockopt(socket.IPPROTO_TCP, _TCP_QUICKACK, 1)   # no delayed ACK either
             except OSError:
                 pass
         return bytes(buf)

@@ -50,9 +50,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..blocks import Preparable
 from ..keys import Key, check_options
 from ..errors import ConfigError, InterlockError
-from .wrapper import PlantWrapper
+from .wrapper import PlantWrapper, require_plant
 
 __all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "daq_from_options", "daq_enabled", "GROUPS"]
 
@@ -291,11 +292,7 @@ class DAQPlant(PlantWrapper):
     def __init__(self, inner, *, command: Channels | None = None, lvdt: Channels | None = None,
                  sensors: Channels | None = None, load_cells: Channels | None = None, seed: int = 0,
                  where: str = ""):
-        for attr in ("dt", "actuators", "sensor_channels", "load_cell_channels", "lvdt", "sensors", "load_cells",
-                     "reset", "step"):
-            if not hasattr(inner, attr):
-                raise ConfigError(f"{where.rstrip('.') or 'the DAQ'}: the inner plant ({type(inner).__name__}) does "
-                                  f"not declare {attr} (see marths.blocks.Plant)")
+        require_plant(inner, where.rstrip('.') or 'the DAQ')
         self.inner = inner
         self.dt = float(inner.dt)
         self.actuators = inner.actuators
@@ -307,7 +304,7 @@ class DAQPlant(PlantWrapper):
         prefix = {"command": "command_", "lvdt": "lvdt_", "sensors": "sensor_", "load_cells": "load_cell_"} \
             if where else {"command": "command.", "lvdt": "lvdt.", "sensors": "sensors.", "load_cells": "load_cells."}
         self._cmd = _Group(command, n_act, self.dt, f"{where}{prefix['command']}", False, "actuators")
-        sizes = [int(np.size(getattr(inner, g[0]))) for g in GROUPS]
+        sizes = [int(np.size(a)) for a in (inner.lvdt, inner.sensors, inner.load_cells)]   # the order of GROUPS
         specs = {"lvdt": lvdt, "sensors": sensors, "load_cells": load_cells}
         seq = "noise_file" if where else "noise_sequence"
         self._groups = [_Group(specs[g[0]], size, self.dt, f"{where}{prefix[g[0]]}", True, g[3], seq)
@@ -347,9 +344,8 @@ class DAQPlant(PlantWrapper):
             self._chunk = rows
             self._noise = np.zeros((rows, self._noise.shape[1]))
             self._tmp = [np.zeros((rows, g.n)) if g.gaussian else None for g in self._groups]
-        fn = getattr(self.inner, "prepare", None)
-        if callable(fn):
-            fn(n_steps)
+        if isinstance(self.inner, Preparable):
+            self.inner.prepare(n_steps)
 
     def _refill(self) -> None:
         self._valid = self._chunk
@@ -443,7 +439,8 @@ def _limits_check(value, full):
     return value
 
 
-_PATH = {"path": True} if "path" in getattr(Key, "__dataclass_fields__", {}) else {}
+#: a file key is resolved against the configuration file's folder
+_PATH = {"path": True}
 
 
 def _group_keys(prefix: str, words: str, noise: bool) -> dict:

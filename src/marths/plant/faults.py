@@ -61,10 +61,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..blocks import Monitor, Signals
+from ..blocks import Monitor, Signals, Wrapping, declarations, plant_monitors
 from ..keys import Key, check_options
 from ..errors import ConfigError
-from .wrapper import PlantWrapper
+from .wrapper import PlantWrapper, require_plant
 
 __all__ = ["Fault", "FaultPlant", "FAULT_KINDS", "FAULT_KEYS", "faults_from_config"]
 
@@ -194,12 +194,12 @@ def _readings(a, b, c, out, T, M, H, n, dt, active):
 
 
 def _find_supply(plant):
-    """The innermost plant (through ``.inner``) that has the supply hook, or None."""
+    """The first plant, going in through the wrappers (``.inner``), that has the supply hook, or None."""
     seen = 0
     while plant is not None and seen < 16:
         if callable(getattr(type(plant), "set_supply_fraction", None)):
             return plant
-        plant = getattr(plant, "inner", None)
+        plant = plant.inner if isinstance(plant, Wrapping) else None
         seen += 1
     return None
 
@@ -211,7 +211,7 @@ def _find_stroke_limits(plant):
         rng = getattr(getattr(pf, "actuators", None), "stroke_range", None)
         if rng is not None:
             return np.asarray(rng, dtype=float)
-        plant = getattr(plant, "inner", None)
+        plant = plant.inner if isinstance(plant, Wrapping) else None
         seen += 1
     return None
 
@@ -235,11 +235,7 @@ class FaultPlant(PlantWrapper):
     """
 
     def __init__(self, inner, faults, dt: float | None = None, *, stroke_limits=None, where: str = "faults"):
-        for attr in ("dt", "actuators", "sensor_channels", "load_cell_channels", "lvdt", "sensors", "load_cells",
-                     "reset", "step"):
-            if not hasattr(inner, attr):
-                raise ConfigError(f"{where}: the inner plant ({type(inner).__name__}) does not declare {attr} "
-                                  "(see marths.blocks.Plant)")
+        require_plant(inner, where)
         self.inner = inner
         self.dt = float(inner.dt)
         if dt is not None and not math.isclose(float(dt), self.dt, rel_tol=1e-9, abs_tol=0.0):
@@ -349,7 +345,7 @@ class FaultPlant(PlantWrapper):
                 raise ConfigError(f"{w}group = {f.group!r} is not allowed (one of {', '.join(GROUPS)})")
             g, _, decl, words = GROUPS[gname]
             row[T_GROUP] = g
-            row[T_CH] = self._channel(f, getattr(self.inner, decl), words, w)
+            row[T_CH] = self._channel(f, declarations(self.inner)[decl], words, w)
             if kind == "sensor-spike":
                 self._M[i] = self._magnitude(f, w)
             elif kind == "sensor-drift":
@@ -488,7 +484,7 @@ class FaultPlant(PlantWrapper):
 
     def monitors(self) -> dict:
         """The inner plant's extra channels and ``fault_active`` (one 0/1 column per fault, the current sample)."""
-        out = super().monitors()
+        out = plant_monitors(self.inner)
         if self.faults:
             out["fault_active"] = Monitor(self.fault_active, self.fault_signals,
                                           "injected faults active at this sample (1) or not (0), one per [[faults]]")

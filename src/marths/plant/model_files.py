@@ -28,72 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .lti import LTIModel
+from .lti_model import _GROUPS, LTIModel, model_from_mapping
 
 __all__ = ["load_model", "model_from_mapping"]
 
-_GROUPS = (("A", "B", "C", "D"), ("num", "den"), ("zeros", "poles", "gain"))
 _IGNORED = {"name", "description", "units", "source"}
-
-
-def _plain(v):
-    """numpy arrays (object arrays of cells included) -> nested lists; scalars stay scalars."""
-    if isinstance(v, np.ndarray):
-        if v.dtype == object:
-            if v.ndim == 0:
-                return _plain(v.item())
-            if v.ndim == 2 and v.shape == (1, 1):  # a 1x1 cell
-                return [[_cell(v[0, 0])]]
-            return [[_cell(e) for e in row] for row in np.atleast_2d(v)]
-        if v.ndim == 0:
-            return v.item()
-        return v.tolist()
-    return v
-
-
-def _cell(e):
-    a = np.asarray(e)
-    return a.ravel().tolist()
-
-
-def model_from_mapping(values: dict, where: str, roots_scale: float = 1.0) -> LTIModel:
-    """An :class:`LTIModel` from a mapping of the keys above (``where`` names the source in messages)."""
-    prefix = f"{where}: "
-    present = {k for g in _GROUPS for k in g if values.get(k) is not None}
-    groups = [g for g in _GROUPS if any(k in present for k in g)]
-    if not groups:
-        found = ", ".join(sorted(k for k in values if not str(k).startswith("_"))) or "none"
-        raise ConfigError(f"{where}: no model (keys A, B, C (D) or num, den or zeros, poles, gain; found: {found})")
-    if len(groups) > 1:
-        raise ConfigError(f"{where}: one model per file (found keys {', '.join(sorted(present))})")
-    g = groups[0]
-    for k in g:
-        if k not in present and k != "D":
-            given = ", ".join(x for x in g if x in present)
-            raise ConfigError(f"{where}: key '{k}' is missing ({given} given)")
-    dt = values.get("dt")
-    if isinstance(dt, np.ndarray):
-        dt = dt.item() if dt.size == 1 else dt
-    if dt is not None:
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt < 0:
-            raise ConfigError(f"{where}: key 'dt' = {dt!r} must be a sample time >= 0 (0 or absent: continuous)")
-        dt = float(dt) if dt > 0 else None
-    v = {k: _plain(values[k]) for k in g if k in present}
-    if g[0] == "A":
-        return LTIModel.from_ss(v["A"], v["B"], v["C"], v.get("D"), dt, prefix)
-    if g[0] == "num":
-        return LTIModel.from_tf(v["num"], v["den"], dt, prefix)
-    gain = v["gain"]
-    if _siso(v["zeros"]) and _siso(v["poles"]) and np.size(gain) == 1:
-        gain = float(np.asarray(gain, dtype=float).ravel()[0])
-    return LTIModel.from_zpk(v["zeros"], v["poles"], gain, dt, prefix, roots_scale)
-
-
-def _siso(roots) -> bool:
-    """A root list that is one vector (not a grid of entries)."""
-    if not isinstance(roots, list):
-        return True
-    return all(not isinstance(r, list) for r in roots)
 
 
 def _load_json(path: Path, where: str) -> dict:

@@ -25,6 +25,7 @@ from ..platform import Platform
 from ..platform import kinematics as kin
 from .actuators import ActuatorModel
 from .base import PlatformPlant
+from .wrapper import PlantWrapper
 
 _NOISE_CHUNK = 4096
 
@@ -143,10 +144,11 @@ class VirtualLBCB(PlatformPlant):
         self._q = np.zeros(max(na, ns))
         self._qs = np.zeros(max(na, ns))
         self.fk_failures = 0
+        self._chunk = _NOISE_CHUNK
         self.reset()
 
     def _refill_noise(self):
-        rows = getattr(self, "_chunk", _NOISE_CHUNK)
+        rows = self._chunk
         self._noise = self._rng.standard_normal((rows, 2 * self.platform.actuators.n + self.platform.sensors.n))
         self._k = 0
 
@@ -189,11 +191,13 @@ class VirtualLBCB(PlatformPlant):
                                   self.actuators.names)
 
 
-class SensorGainPlant:
+class SensorGainPlant(PlantWrapper):
     """A plant whose external-sensor readings are off by a gain per sensor: ``sensors = gains * inner.sensors``.
 
-    Wraps any :class:`~marths.plant.base.Plant` (here the virtual LBCB); ``lvdt``, ``load_cells`` and, when the inner
-    plant has them, ``pose`` and ``force`` are the inner plant's own arrays, so the loop sees the same interface.
+    Wraps any :class:`~marths.plant.base.Plant` (here the virtual LBCB), as a :class:`~marths.plant.wrapper.
+    PlantWrapper` (what it forwards: ``pose``, ``force``, monitors, ``lti()``, ``prepare``, ...); ``lvdt``,
+    ``sensors`` and ``load_cells`` are the inner plant's own arrays (looked up at each read: preparing a run may give
+    the inner plant new ones), its sensor readings scaled in place, so the loop sees the same interface.
 
     Parameters
     ----------
@@ -213,46 +217,19 @@ class SensorGainPlant:
         self.actuators = inner.actuators
         self.sensor_channels = inner.sensor_channels
         self.load_cell_channels = inner.load_cell_channels
-        self.lvdt = inner.lvdt
-        self.sensors = inner.sensors        # scaled in place after each inner measurement
-        self.load_cells = inner.load_cells
-        if hasattr(inner, "pose"):
-            self.pose = inner.pose
-        if hasattr(inner, "force"):
-            self.force = inner.force
 
-    @property
-    def fk_failures(self) -> int:
-        return getattr(self.inner, "fk_failures", 0)
-
-    def monitors(self):
-        fn = getattr(self.inner, "monitors", None)
-        return fn() if callable(fn) else {}
-
-    def prepare(self, n_steps: int) -> None:
-        fn = getattr(self.inner, "prepare", None)
-        if callable(fn):
-            fn(n_steps)
-            self._bind()
-
-    def _bind(self) -> None:
-        """The inner plant's arrays (again: preparing a run may give the inner plant new ones)."""
-        inner = self.inner
-        self.lvdt, self.sensors, self.load_cells = inner.lvdt, inner.sensors, inner.load_cells
-        for name in ("pose", "force"):
-            if hasattr(inner, name):
-                setattr(self, name, getattr(inner, name))
-
-    def lti(self):
-        """The inner plant's LTI description (the sensor gains act on the external sensors, not on the strokes)."""
-        return self.inner.lti()
+    lvdt = property(lambda self: self.inner.lvdt)
+    sensors = property(lambda self: self.inner.sensors)      # scaled in place after each inner measurement
+    load_cells = property(lambda self: self.inner.load_cells)
 
     def reset(self) -> None:
         """Reset the inner plant and scale its first sensor reading."""
         self.inner.reset()
-        np.multiply(self.sensors, self.gains, out=self.sensors)
+        sensors = self.inner.sensors
+        np.multiply(sensors, self.gains, out=sensors)
 
     def step(self, q_cmd: np.ndarray) -> None:
         """Step the inner plant and scale its sensor reading."""
         self.inner.step(q_cmd)
-        np.multiply(self.sensors, self.gains, out=self.sensors)
+        sensors = self.inner.sensors
+        np.multiply(sensors, self.gains, out=sensors)

@@ -13,13 +13,20 @@ A wrapper around any substructure (:class:`ForceCompensated`): each step, the re
   (errors in the regressor; measured on the vRTHS benchmark: K_t 1.19 -> 0.00 kN/mm without the filter).
 
 ``[structure] force_correction = "tangent"`` and/or ``force_estimator = "kalman"`` select them (docs/compensators.md).
-The loop sees the wrapper as the substructure (the Substructure contract, every other attribute forwarded).
+The loop sees the wrapper as the substructure: the Substructure contract (the inner's declarations and arrays) and
+each optional capability of :mod:`marths.blocks` the inner has (:class:`~marths.blocks.Named`,
+:class:`~marths.blocks.Kinded`, :class:`~marths.blocks.Stepped`, :class:`~marths.blocks.Driven`,
+:class:`~marths.blocks.MultiRate`, :class:`~marths.blocks.GroundAware`, :class:`~marths.blocks.Starting`,
+:class:`~marths.blocks.Ending`, :class:`~marths.blocks.Closing`), so that ``isinstance(wrapper, P)`` is
+``isinstance(inner, P)``; and the inner's ``model`` and ``model_log`` where it has them (the record's energy index and
+the multi-rate model's own signals).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..blocks import Closing, Driven, GroundAware, Kinded, MultiRate, Named, Signals, Starting, Stepped
 from ..control.adaptive_mimo import _biquad_chain
 
 
@@ -42,11 +49,74 @@ class ForceCompensated:
             self._zu = np.zeros((self._sos.shape[0], 2, n))
             self._zg = np.zeros((self._sos.shape[0], 2, n))
         self._uf, self._gf = np.zeros(n), np.zeros(n)
+        # the optional capabilities the inner has, checked once (values it fixes when it is built)
+        if isinstance(inner, Named):
+            self.name = inner.name
+        if isinstance(inner, Kinded):
+            self.kind = inner.kind
+        if isinstance(inner, Stepped):
+            self.dt = inner.dt
+        if isinstance(inner, Driven):
+            self.driven = inner.driven
+        if isinstance(inner, MultiRate):
+            self.multirate = inner.multirate
+        if isinstance(inner, GroundAware):
+            self.set_ground = inner.set_ground
+        if isinstance(inner, Starting):
+            self.start = inner.start
+        if isinstance(inner, Closing):
+            self.close = inner.close
 
-    def __getattr__(self, name):          # dofs, forces, ground, target, state, driven, dt, ...
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
+    # -- the Substructure contract: the inner's declarations and the same arrays (read live)
+    @property
+    def dofs(self) -> Signals:
+        return self.inner.dofs
+
+    @property
+    def forces(self) -> Signals:
+        return self.inner.forces
+
+    @property
+    def ground(self) -> Signals:
+        return self.inner.ground
+
+    @property
+    def states(self) -> Signals:
+        return self.inner.states
+
+    @property
+    def target(self) -> np.ndarray:
+        """The inner's target (setup's DOFs), the same array."""
+        return self.inner.target
+
+    @property
+    def state(self) -> np.ndarray:
+        """The inner's state, the same array."""
+        return self.inner.state
+
+    # -- Ending, as the inner is (its values change during the run: read live; AttributeError when it is not)
+    @property
+    def finished(self) -> bool:
+        return self.inner.finished
+
+    @property
+    def finish_reason(self) -> str:
+        return self.inner.finish_reason
+
+    @property
+    def fault(self) -> str:
+        return self.inner.fault
+
+    # -- what the record reads of the inner where it has them (AttributeError when it does not)
+    @property
+    def model(self):
+        """The inner's structural model (a :class:`~marths.substructure.hybrid.NumericalSubstructure`'s)."""
+        return self.inner.model
+
+    @property
+    def model_log(self):
+        """The inner's ``model_log`` method (a :class:`~marths.substructure.multirate.MultiRateSubstructure`'s)."""
+        return self.inner.model_log
 
     def reset(self) -> None:
         self.inner.reset()

@@ -19,8 +19,10 @@ import numpy as np
 
 from ..blocks import Signals
 from ..errors import ConfigError
-from .integrators import Integrator, make_integrator
-from .models import StructuralModel
+from .integrators.base import Integrator
+from .integrators.registry import make_integrator
+from .signals import ground_signals, state_signals
+from .structural_model import StructuralModel
 
 __all__ = ["NumericalSubstructure", "interface_matrix", "ground_signals", "state_signals"]
 
@@ -52,19 +54,6 @@ def interface_matrix(dofs: Signals, n_if: int, interface=None, model_T=None) -> 
         seen.add(j)
         T[i, j] = 1.0
     return T
-
-
-def ground_signals(n: int, unit: str = "mm/s^2", names=None) -> Signals:
-    """Ground-acceleration components ("x", "y", "z" by default)."""
-    names = tuple(names) if names is not None else ("x", "y", "z")[:n] if n <= 3 else tuple(f"g{i + 1}" for i in
-                                                                                            range(n))
-    return Signals(tuple(f"ag_{c}" for c in names), unit)
-
-
-def state_signals(n: int, length_unit: str = "mm") -> Signals:
-    """u1..un (length) then v1..vn (length/s)."""
-    return Signals(tuple(f"u{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n)),
-                   (length_unit,) * n + (f"{length_unit}/s",) * n)
 
 
 class NumericalSubstructure:

@@ -78,6 +78,7 @@ import weakref
 
 import numpy as np
 
+from ..blocks import Driven, Named, Signals, Stepped, Substructure
 from ..errors import ConfigError
 from .multirate_scheme import _ORDERS, extrapolation_coefficients, substep_weights
 from .multirate_worker import (ModelStepError, _Host, _Inline, _ProcessWorker, _shutdown, _ThreadWorker,
@@ -135,11 +136,13 @@ class MultiRateSubstructure:
         wkind = str(worker).strip().lower()
         if wkind not in ("thread", "process"):
             raise ConfigError(f"multirate: worker = {worker!r}: expected 'thread' or 'process'")
-        for attr in ("dofs", "forces", "ground", "states", "target", "state", "reset", "step"):
-            if not hasattr(inner, attr):
-                raise ConfigError(f"multirate: the inner substructure ({type(inner).__name__}) has no '{attr}' "
-                                  f"(see marths.blocks.Substructure)")
-        idt = getattr(inner, "dt", None)
+        if not isinstance(inner, Substructure):
+            have = set(dir(inner))
+            for attr in ("dofs", "forces", "ground", "states", "target", "state", "reset", "step"):
+                if attr not in have:
+                    raise ConfigError(f"multirate: the inner substructure ({type(inner).__name__}) has no '{attr}' "
+                                      f"(see marths.blocks.Substructure)")
+        idt = inner.dt if isinstance(inner, Stepped) else None
         idt = float(idt) if isinstance(idt, (int, float)) and not isinstance(idt, bool) and idt > 0 else None
         if dt is not None:
             dt = float(dt)
@@ -165,9 +168,9 @@ class MultiRateSubstructure:
         self.worker = wkind if self.threaded else "inline"
         self.wait_timeout = float(wait_timeout)
         self.dofs, self.forces, self.ground, self.states = inner.dofs, inner.forces, inner.ground, inner.states
-        if hasattr(inner, "driven"):
+        if isinstance(inner, Driven):
             self.driven = inner.driven
-        self.name = f"multirate({getattr(inner, 'name', type(inner).__name__)}, 1/{r})"
+        self.name = f"multirate({inner.name if isinstance(inner, Named) else type(inner).__name__}, 1/{r})"
         n_dof, n_g, n_f = len(self.dofs), len(self.ground), len(self.forces)
         self.target = np.zeros(n_dof)
         self.state = np.zeros(len(self.states))
@@ -367,8 +370,6 @@ class MultiRateSubstructure:
 
     def model_channels(self) -> dict:
         """Names and units of the model-rate channels of :meth:`model_log` (time excluded)."""
-        from ..blocks import Signals
-
         out = {
             "model_target": self.dofs,
             "model_force": self.forces,

@@ -57,7 +57,7 @@ class OpenSeesShearBuilding:
         self.ag = np.zeros(1) if ground_accel is None else np.asarray(ground_accel, float)
         self.n_dof = self.n
         self.n_state = 2 * self.n
-        from .hybrid import ground_signals, state_signals
+        from .signals import ground_signals, state_signals
 
         self.dofs = dofs if dofs is not None else Signals(("x",), "mm")
         self.forces = forces if forces is not None else Signals(("fx",), "kN")

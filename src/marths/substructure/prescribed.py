@@ -36,7 +36,7 @@ class PrescribedMotion:
 
     def __init__(self, U, dofs: Signals | None = None):
         from ..platform.signals import PLATFORM_DOFS
-        from .hybrid import ground_signals
+        from .signals import ground_signals
 
         self.dofs = PLATFORM_DOFS if dofs is None else dofs
         nd = len(self.dofs)

@@ -2,41 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..blocks import Signals
-from .integrators import rk4_lti_propagators
-
-
-@dataclass(frozen=True)
-class SDOFParameters:
-    """Reference structure and its partition (eqs. 7.6-7.13); units kN, mm, s (mass in kN s^2/mm).
-
-    ``m`` defaults to k0 / omega_n^2 with k0 = k_num + k_exp (7.6, 7.13) and ``c`` to 2 zeta omega_n m (7.7).
-    The thesis prints m = 1.90e-2 and c = 2.30e-2; 2 zeta omega_n m is 2.387e-2, so the printed c implies
-    zeta = 4.8 % (see data/models/validation_case.json); set ``c = 0.023`` to use the printed value.
-    """
-
-    f_n_hz: float = 2.0
-    zeta: float = 0.05
-    k_exp: float = 1.0
-    k_num: float = 2.0
-    m: float | None = None
-    c: float | None = None
-
-    @property
-    def omega_n(self) -> float:
-        return 2 * np.pi * self.f_n_hz
-
-    @property
-    def mass(self) -> float:
-        return self.m if self.m is not None else (self.k_num + self.k_exp) / self.omega_n**2
-
-    @property
-    def damping(self) -> float:
-        return self.c if self.c is not None else 2 * self.zeta * self.omega_n * self.mass
+from .chapter7 import SDOFParameters  # noqa: F401  (re-exported: its home was here)
+from .integrators.state_space import rk4_lti_propagators
+from .signals import ground_signals, state_signals
 
 
 def state_space(m: float, c: float, k: float):
@@ -62,7 +33,6 @@ class SDOFSubstructure:
     def __init__(self, params: SDOFParameters, dt: float, interface_dof: int = 0, *, dofs: Signals | None = None,
                  forces: Signals | None = None):
         from ..platform.signals import PLATFORM_DOFS, PLATFORM_FORCES
-        from .hybrid import ground_signals, state_signals
 
         self.dofs = PLATFORM_DOFS if dofs is None else dofs
         self.forces = (PLATFORM_FORCES if dofs is None else Signals(tuple(f"f_{d}" for d in self.dofs.names), "")) \

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..models import StructuralModel
+from ..structural_model import StructuralModel
 from .base import Integrator
 from .registry import make_integrator
 

@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from ...errors import ConfigError
-from ..models import StructuralModel, chain_assemble_add, chain_deformation, chain_stiffness
+from ..matrices import chain_assemble_add, chain_deformation, chain_stiffness
+from ..structural_model import StructuralModel
 from .linalg import _Algebra, _choose_mode, _Op
 
 __all__ = ["Integrator"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ...errors import ConfigError
-from ..models import StructuralModel
+from ..structural_model import StructuralModel
 from .base import Integrator
 from .explicit import CR, CentralDifference, KRAlpha, NewmarkChang, NewmarkExplicit
 from .implicit import HHT, Newmark
