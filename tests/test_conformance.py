@@ -60,12 +60,7 @@ MINIMUM = {
 NETWORK_TIMEOUT_MS = 1000.0
 
 #: where a built-in differs from what check_block asks: {(kind, name): {check: why}} (reported, not hidden)
-KNOWN = {
-    ("substructure", "opensees"): {
-        "non-finite input": "OpenSees' analyze fails on a NaN restoring force and the substructure raises "
-                            "FloatingPointError, not a MarthsError naming the input (reset() recovers; the loop "
-                            "never passes it one: the setup's measure() stops the run first)"},
-}
+KNOWN: dict = {}
 
 CASES = [(kind, name) for kind in registry.KINDS for name in registry.names(kind)]
 REPORTS: dict = {}      # (kind, name) -> names of the failed checks, of the cases run in this process

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..blocks import Signals
-from ..errors import ConfigError
+from ..errors import ConfigError, MarthsError
 from .models import natural_frequencies, rayleigh_damping, shear_building
 
 
@@ -28,6 +28,11 @@ def _ops():
     except Exception as exc:  # ImportError, or the shared libraries it needs are missing
         raise ConfigError(f"structure.model = 'opensees' needs openseespy (pip install openseespy): {exc}") from None
     return ops
+
+
+class OpenSeesAnalysisError(MarthsError, FloatingPointError):
+    """OpenSees' ``analyze`` failed on a step: a MarthsError (one line naming the step and the restoring force, no
+    traceback) that is still a FloatingPointError for the stability sweeps that catch one."""
 
 
 class OpenSeesShearBuilding:
@@ -151,7 +156,9 @@ class OpenSeesShearBuilding:
             ops.load(1, -f)  # interface equilibrium (7.17): g_b^N = -f_meas on floor 1
             self._f_last = f
         if ops.analyze(1, self.dt) != 0:
-            raise FloatingPointError(f"OpenSees analyze failed at step {self._k}")
+            why = "" if np.isfinite(f) else ": the restoring force is not finite"
+            raise OpenSeesAnalysisError(f"OpenSees analyze failed at step {self._k} (restoring force at floor 1 "
+                                        f"f = {f:g}{why})")
         self._k += 1
         n = self.n
         for i in range(n):
