@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
+from ..blocks import SetupRuntime
 from ..control.compensators import NoCompensation
 from ..errors import InterlockError
 from ..loop import HybridLoop
@@ -90,7 +91,8 @@ def ramp_hold_pass(transforms: CartesianTransforms, plant, U, dt: float, referen
     Parameters
     ----------
     transforms : CartesianTransforms
-        On the nominal platform, with or without calibration maps.
+        On the nominal platform, with or without calibration maps (or a setup around them, a
+        :class:`~marths.blocks.SetupRuntime`, used as it is).
     plant : Plant
         The rig (with a true ``pose``), e.g. from :func:`build_rig`.
     U : (n, 6) array
@@ -114,7 +116,7 @@ def ramp_hold_pass(transforms: CartesianTransforms, plant, U, dt: float, referen
     from ..setup.platform import PlatformSetup
 
     limits = transforms.platform.actuators.stroke_range
-    setup = transforms if hasattr(transforms, "dofs") else PlatformSetup.around(transforms)
+    setup = transforms if isinstance(transforms, SetupRuntime) else PlatformSetup.around(transforms)
     loop = HybridLoop(PrescribedMotion(U, dofs=setup.dofs), NoCompensation(dofs=setup.dofs), setup, plant,
                       np.zeros(len(U)), dt, limits,
                       progress=progress)

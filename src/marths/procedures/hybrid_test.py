@@ -15,7 +15,7 @@ import numpy as np
 
 from .._version import __version__
 from ..assembly.build import Blocks, build, make_plant  # noqa: F401  (marths.procedures.hybrid_test.build)
-from ..blocks import describe
+from ..blocks import CountsFkFailures, DeadlineFaults, Driven, Kinded, Linear, Reporting, describe
 from ..config import load_config
 from ..errors import ConfigError
 from ..loop import HybridLoop
@@ -78,23 +78,24 @@ def describe_test(cfg: dict, blocks: "Blocks", mode: str) -> str:
     spec = f", {cfg['specimen']['model']} specimen" if plant in ("identified", "physical") else ""
     ctl = cfg["compensation"].get("controller")
     comp = f"controller {Path(ctl).name} ({mode})" if ctl else mode
-    return f"{getattr(blocks.setup, 'kind', 'user')} setup, {plant} plant{spec}, {comp}"
+    kind = blocks.setup.kind if isinstance(blocks.setup, Kinded) else "user"
+    return f"{kind} setup, {plant} plant{spec}, {comp}"
 
 
 def _embedded(cfg: dict, compensator) -> dict:
     """What the record embeds besides the channels: the compensator's LTI description, the controller file."""
     out = {}
-    lti = getattr(compensator, "lti", None)
-    if callable(lti):
+    if isinstance(compensator, Linear):
         try:
-            sys = lti()
+            sys = compensator.lti()
             if sys.nstates > EMBED_MAX_STATES:   # e.g. a long FIR (an extrapolation over many samples at 4 kHz)
                 out["compensator"] = {"arrays": {}, "attrs": {
                     "class": type(compensator).__name__, "states": int(sys.nstates),
                     "description": f"the compensator's state space ({sys.nstates} states) is not embedded (more than "
                                    f"{EMBED_MAX_STATES}); the configuration holds its options"}}
                 return _with_controller(cfg, out)
-            out["compensator"] = {"arrays": {k: np.asarray(getattr(sys, k), float) for k in "ABCD"},
+            arrays = {k: np.asarray(m, float) for k, m in zip("ABCD", (sys.A, sys.B, sys.C, sys.D))}
+            out["compensator"] = {"arrays": arrays,
                                   "attrs": {"dt": float(sys.dt) if sys.dt not in (None, True) else 0.0,
                                             "class": type(compensator).__name__,
                                             "inputs": list(sys.input_labels), "outputs": list(sys.output_labels),
@@ -135,11 +136,10 @@ def _plant_info(plant, report: dict | None = None) -> dict:
 def plant_report(plant) -> dict:
     """What a plant says of the run it took part in (its optional ``report()``: the network plant's loss, lateness
     and round-trip figures), or nothing."""
-    fn = getattr(plant, "report", None)
-    if not callable(fn):
+    if not isinstance(plant, Reporting):
         return {}
     try:
-        return dict(fn() or {})
+        return dict(plant.report() or {})
     except Exception as exc:  # a report that fails must not lose the record
         return {"error": f"{type(exc).__name__}: {exc}"}
 
@@ -147,7 +147,7 @@ def plant_report(plant) -> dict:
 def active_dofs(blocks: Blocks, data: dict) -> list[str]:
     """The setup DOFs the substructure drives (its ``driven`` declaration, else those whose target moves)."""
     names = blocks.setup.dofs.names
-    driven = getattr(blocks.substructure, "driven", None)
+    driven = blocks.substructure.driven if isinstance(blocks.substructure, Driven) else None
     if driven is not None:
         return [d for d in names if d in driven]
     r = data["target"]
@@ -200,49 +200,18 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
 
     Returns a :class:`RunResult`; ``result.summary`` is the JSON object of ``marths run --json``.
     """
-    from ..loop.executive import policy_from_config
-
     if blocks is None:
         blocks = build(config, overrides, setup=setup, plant=plant, substructure=substructure,
                        compensator=compensator)
     cfg = blocks.config
     dt = cfg["loop"]["dt"]
-    policy = policy_from_config(cfg, blocks.setup)
-    loop = HybridLoop(blocks.substructure, blocks.compensator, blocks.setup, blocks.plant, blocks.ground_accel,
-                      dt, pace=cfg["loop"]["pace"], progress=progress, policy=policy, executive=executive,
-                      faults=blocks.plant if hasattr(blocks.plant, "deadline_delay_s") else None,
-                      realtime=realtime_request(cfg), live=live)
+    loop = _hybrid_loop(blocks, progress, executive, live)
     dofs = blocks.setup.dofs
-    setup_info = {"kind": getattr(blocks.setup, "kind", type(blocks.setup).__name__), "dofs": list(dofs.names)}
-    block_info = {role: describe(b) for role, b in (("setup", blocks.setup), ("plant", blocks.plant),
-                                                    ("substructure", blocks.substructure),
-                                                    ("compensator", blocks.compensator))}
-    mode = blocks.design_info.get("mode", cfg["compensation"]["mode"])
-    stem = cfg["output"]["name"] or default_stem(cfg, blocks.record_name, mode, setup_info["kind"])
-    info = {"record": blocks.record_name, "design": blocks.design_info, "marths_version": __version__,
-            "setup": setup_info, "blocks": block_info}
+    setup_info, mode, stem, info = _describe_run(blocks)
     stream = path = None
     if write:
-        from ..store.naming import free_stem, safe
-
-        out_dir = Path(cfg["output"]["dir"])
-        stem = free_stem(out_dir, safe(stem), ".h5", cfg["output"]["overwrite"])
-        path = out_dir / f"{stem}.h5"
-        if cfg["loop"]["stream"]:
-            from ..store.stream import RunStream
-
-            if cfg["output"]["overwrite"] and path.exists():
-                path.unlink()
-            out_dir.mkdir(parents=True, exist_ok=True)
-            stream = RunStream(path, loop.layout, len(blocks.ground_accel) + loop.extra_samples(), cfg,
-                               flush_s=cfg["loop"]["flush_s"], info=info, chunk_rows=256)
-            loop.stream = stream
-    try:
-        res = loop.run()
-    except BaseException as exc:
-        if stream is not None and not stream.closed:
-            stream.close("aborted", f"{type(exc).__name__}: {exc}")
-        raise
+        stem, path, stream = _open_record(cfg, blocks, loop, stem, info)
+    res = _run_loop(loop, stream)
     data = res.data
     running = res.test_mask if res.samples else np.zeros(0, bool)
     active = active_dofs(blocks, {**data, "target": data["target"][running]})
@@ -252,47 +221,138 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
     energy = _energy(data, running, blocks)
     timing = res.timing(dt)
     report = plant_report(blocks.plant)
-    executive_info = {"state": res.state, "interlock": res.interlock, "reason": res.abort_reason,
-                      "trail": res.trail}
     output, figures = None, []
     if write:
-        from ..report import plot_ssp, plot_time_history
-        from ..store import write_run
+        info.update(_info_after_run(blocks, res, assessment, energy, timing, report, active))
+        output, figures = _write_record(blocks, res, stream, path, stem, mode, metrics, info, active)
+    summary = _summary(blocks, res, mode, metrics, active, timing, output, setup_info, assessment, energy, report)
+    design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
+    finished = getattr(live, "finished", None)
+    if callable(finished):    # the live view says how the run ended and where its record is
+        finished(output, "aborted" if res.aborted else "completed", res.abort_reason, summary)
+    return RunResult(summary, metrics, data, output, figures, res.aborted, res.abort_reason, cfg, design_info,
+                     res.channels, blocks)
 
-        out_dir = Path(cfg["output"]["dir"])
-        info.update({"assessment": assessment, "energy": energy, "timing": timing, "aborted": res.aborted, "abort_reason": res.abort_reason,
-                     "steps": res.steps, "samples": res.samples, "executive": executive_info,
-                     "fk_failures": getattr(blocks.plant, "fk_failures", 0), "plant": _plant_info(blocks.plant, report),
-                     "active_dofs": active})
-        groups = _embedded(cfg, blocks.compensator)
-        log = getattr(blocks.substructure, "model_log", None)
-        if callable(log):   # a multi-rate model's own signals, at its rate
-            groups["model_rate"] = {"arrays": log(), "attrs": {
-                "description": "the numerical model's signals at the model rate (multi-rate, thesis 2.2)",
-                "rate_divisor": int(cfg["structure"]["rate_divisor"]),
-                "model_dt": float(cfg["structure"]["rate_divisor"] * dt)}}
-        if stream is not None:
-            output = stream.close("aborted" if res.aborted else "completed", res.abort_reason, metrics=metrics,
-                                  info=info, groups=groups)
-        else:
-            output = write_run(path, data, cfg, metrics, info, res.channels, groups)
-        if cfg["output"]["figures"] and res.samples > 1:
-            label = (f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %\n"
-                     f"{describe_test(cfg, blocks, mode)}")
-            for i, d in enumerate(active):
-                ssp = f"{stem}_ssp.png" if i == 0 else f"{stem}_ssp_{d}.png"
-                figures.append(plot_ssp(data, out_dir / ssp, f"SSP: {label}", d, dofs))
-                figures.append(plot_time_history(data, out_dir / f"{stem}_{d}.png", f"{d}: {label}", d, dofs))
-                hyst = _hysteresis(data, res.channels, out_dir / f"{stem}_hysteresis_{d}.png",
-                                   f"Hysteresis, {d}: {label}", d)
-                if hyst is not None:
-                    figures.append(hyst)
+
+def _hybrid_loop(blocks: Blocks, progress, executive, live) -> HybridLoop:
+    """The loop of the assembled test, with the executive's policy of the configuration; the plant is the loop's
+    fault schedule when it injects deadline storms (:class:`~marths.blocks.DeadlineFaults`)."""
+    from ..loop.executive import policy_from_config
+
+    cfg = blocks.config
+    policy = policy_from_config(cfg, blocks.setup)
+    return HybridLoop(blocks.substructure, blocks.compensator, blocks.setup, blocks.plant, blocks.ground_accel,
+                      cfg["loop"]["dt"], pace=cfg["loop"]["pace"], progress=progress, policy=policy,
+                      executive=executive, faults=blocks.plant if isinstance(blocks.plant, DeadlineFaults) else None,
+                      realtime=realtime_request(cfg), live=live)
+
+
+def _describe_run(blocks: Blocks) -> tuple[dict, str, str, dict]:
+    """What is known of the run before it starts: (the setup's kind and DOFs, the compensation mode, the default
+    file stem, the record's ``info``: record, design, version, setup and every block's description)."""
+    cfg = blocks.config
+    setup = blocks.setup
+    setup_info = {"kind": setup.kind if isinstance(setup, Kinded) else type(setup).__name__,
+                  "dofs": list(setup.dofs.names)}
+    block_info = {role: describe(b) for role, b in (("setup", blocks.setup), ("plant", blocks.plant),
+                                                    ("substructure", blocks.substructure),
+                                                    ("compensator", blocks.compensator))}
+    mode = blocks.design_info.get("mode", cfg["compensation"]["mode"])
+    stem = cfg["output"]["name"] or default_stem(cfg, blocks.record_name, mode, setup_info["kind"])
+    info = {"record": blocks.record_name, "design": blocks.design_info, "marths_version": __version__,
+            "setup": setup_info, "blocks": block_info}
+    return setup_info, mode, stem, info
+
+
+def _open_record(cfg: dict, blocks: Blocks, loop: HybridLoop, stem: str, info: dict):
+    """(stem, path, stream) of the run's record in ``output.dir``: a free stem (unless ``output.overwrite``), and
+    with ``loop.stream`` the :class:`~marths.store.stream.RunStream` the loop streams into (else None)."""
+    from ..store.naming import free_stem, safe
+
+    out_dir = Path(cfg["output"]["dir"])
+    stem = free_stem(out_dir, safe(stem), ".h5", cfg["output"]["overwrite"])
+    path = out_dir / f"{stem}.h5"
+    stream = None
+    if cfg["loop"]["stream"]:
+        from ..store.stream import RunStream
+
+        if cfg["output"]["overwrite"] and path.exists():
+            path.unlink()
+        out_dir.mkdir(parents=True, exist_ok=True)
+        stream = RunStream(path, loop.layout, len(blocks.ground_accel) + loop.extra_samples(), cfg,
+                           flush_s=cfg["loop"]["flush_s"], info=info, chunk_rows=256)
+        loop.stream = stream
+    return stem, path, stream
+
+
+def _run_loop(loop: HybridLoop, stream):
+    """The loop's run; a stream is closed as aborted when the run raises."""
+    try:
+        return loop.run()
+    except BaseException as exc:
+        if stream is not None and not stream.closed:
+            stream.close("aborted", f"{type(exc).__name__}: {exc}")
+        raise
+
+
+def _info_after_run(blocks: Blocks, res, assessment, energy, timing, report, active) -> dict:
+    """What the record's ``info`` adds after the run: indices, timing, outcome, the executive, the plant's words."""
+    executive_info = {"state": res.state, "interlock": res.interlock, "reason": res.abort_reason,
+                      "trail": res.trail}
+    plant = blocks.plant
+    return {"assessment": assessment, "energy": energy, "timing": timing, "aborted": res.aborted,
+            "abort_reason": res.abort_reason, "steps": res.steps, "samples": res.samples, "executive": executive_info,
+            "fk_failures": plant.fk_failures if isinstance(plant, CountsFkFailures) else 0,
+            "plant": _plant_info(plant, report), "active_dofs": active}
+
+
+def _write_record(blocks: Blocks, res, stream, path, stem, mode, metrics, info, active) -> tuple:
+    """Close the stream (or write the record at ``path``) with the embedded groups, then draw the figures of each
+    active DOF (``output.figures``): (the record's path, the figures' paths)."""
+    from ..report import plot_ssp, plot_time_history
+    from ..store import write_run
+
+    cfg = blocks.config
+    dt = cfg["loop"]["dt"]
+    data, dofs = res.data, blocks.setup.dofs
+    out_dir = Path(cfg["output"]["dir"])
+    groups = _embedded(cfg, blocks.compensator)
+    log = getattr(blocks.substructure, "model_log", None)
+    if callable(log):   # a multi-rate model's own signals, at its rate
+        groups["model_rate"] = {"arrays": log(), "attrs": {
+            "description": "the numerical model's signals at the model rate (multi-rate, thesis 2.2)",
+            "rate_divisor": int(cfg["structure"]["rate_divisor"]),
+            "model_dt": float(cfg["structure"]["rate_divisor"] * dt)}}
+    if stream is not None:
+        output = stream.close("aborted" if res.aborted else "completed", res.abort_reason, metrics=metrics,
+                              info=info, groups=groups)
+    else:
+        output = write_run(path, data, cfg, metrics, info, res.channels, groups)
+    figures = []
+    if cfg["output"]["figures"] and res.samples > 1:
+        label = (f"{blocks.record_name}, {100 * _first(cfg['record']['scale']):g} %\n"
+                 f"{describe_test(cfg, blocks, mode)}")
+        for i, d in enumerate(active):
+            ssp = f"{stem}_ssp.png" if i == 0 else f"{stem}_ssp_{d}.png"
+            figures.append(plot_ssp(data, out_dir / ssp, f"SSP: {label}", d, dofs))
+            figures.append(plot_time_history(data, out_dir / f"{stem}_{d}.png", f"{d}: {label}", d, dofs))
+            hyst = _hysteresis(data, res.channels, out_dir / f"{stem}_hysteresis_{d}.png",
+                               f"Hysteresis, {d}: {label}", d)
+            if hyst is not None:
+                figures.append(hyst)
+    return output, figures
+
+
+def _summary(blocks: Blocks, res, mode, metrics, active, timing, output, setup_info, assessment, energy,
+             report) -> dict:
+    """The JSON object of ``marths run --json`` (``RunResult.summary``)."""
+    cfg = blocks.config
     paced = ("deadline_misses", "longest_miss_run", "lateness_us_p99", "compute_us_p999")
     summary = {
         "record": blocks.record_name,
         "scale": cfg["record"]["scale"],
         "compensation": mode,
-        "dt": dt,
+        "dt": cfg["loop"]["dt"],
         "steps": res.steps,
         "metrics": {k: metrics[k] for k in (*active, "crosstalk_peak") if k in metrics},
         "timing": {**{k: timing.get(k) for k in ("step_us_median", "step_us_p99", "realtime_factor")
@@ -309,12 +369,7 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         summary["plant_report"] = report
     if res.aborted:
         summary["aborted"] = res.abort_reason
-    design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
-    finished = getattr(live, "finished", None)
-    if callable(finished):    # the live view says how the run ended and where its record is
-        finished(output, "aborted" if res.aborted else "completed", res.abort_reason, summary)
-    return RunResult(summary, metrics, data, output, figures, res.aborted, res.abort_reason, cfg, design_info,
-                     res.channels, blocks)
+    return summary
 
 
 def _assessment(data, running, dofs, active, dt) -> dict:
@@ -363,8 +418,8 @@ def _energy(data, running, blocks) -> dict:
     out = {"energy_error": err, "input_energy": None, "hsem": None,
            "description": "HSEM (thesis 2.110-2.115), actuator coordinates: energy error (load-cell x stroke units; "
                           "< 0: the errors put energy in), input energy of the ground motion into the model, their "
-                          "ratio; EEI (2.117-2.123): the unbalanced energy of the whole substructured model, normalized by the "
-                          "same input energy, with its components E_I, E_K, E_D, E_S, E_E at the end of the record"}
+                          "ratio; EEI (2.117-2.123): the unbalanced energy of the whole substructured model, "
+                          "normalized by the same input energy, with its components E_I, E_K, E_D, E_S, E_E at the end of the record"}
     model = getattr(blocks.substructure, "model", None)
     M = getattr(model, "ground_mass", None)
     iota = getattr(model, "iota_matrix", None)

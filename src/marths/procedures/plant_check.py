@@ -318,7 +318,12 @@ def specimen_effects(f_hz=(0.5, 1.0, 2.0, 5.0, 10.0), plant_factory=None) -> dic
 class RecordingPlant:
     """Wraps a :class:`PhysicalLBCB` for the loop and records, per step, what only the physical plant knows: the
     supply pressure (MPa), each valve's supply flow (lpm), the true specimen force and the column's hinge states.
-    Everything else (readings, ``pose``) is the wrapped plant's own arrays."""
+    Everything else (readings, ``pose``) is the wrapped plant's own arrays.
+
+    It passes through, by name, what the loop reads of a plant: the declarations (``actuators``,
+    ``sensor_channels``, ``load_cell_channels``) and the wrapped plant's optional capabilities
+    (:class:`~marths.blocks.Monitored`, :class:`~marths.blocks.DesignModeled`,
+    :class:`~marths.blocks.CountsFkFailures`); anything else is read on ``plant``."""
 
     def __init__(self, plant: PhysicalLBCB, n_steps: int):
         self.plant = plant
@@ -336,6 +341,18 @@ class RecordingPlant:
     pose = property(lambda self: self.plant.pose)
     force = property(lambda self: self.plant.force)
     strokes = property(lambda self: self.plant.strokes)
+    actuators = property(lambda self: self.plant.actuators)
+    sensor_channels = property(lambda self: self.plant.sensor_channels)
+    load_cell_channels = property(lambda self: self.plant.load_cell_channels)
+    fk_failures = property(lambda self: self.plant.fk_failures)
+
+    def monitors(self) -> dict:
+        """The wrapped plant's extra channels (:class:`~marths.blocks.Monitored`)."""
+        return self.plant.monitors()
+
+    def design_model(self):
+        """The wrapped plant's q -> strokes model (:class:`~marths.blocks.DesignModeled`)."""
+        return self.plant.design_model()
 
     def prepare(self, n_steps: int) -> None:
         """The next run takes at most ``n_steps`` samples (ramps included): room for them in the plant and here."""
@@ -362,9 +379,6 @@ class RecordingPlant:
         self.plant.step(q_cmd)
         self._k += 1
         self._store()
-
-    def __getattr__(self, name):
-        return getattr(self.plant, name)
 
 
 def physical_hybrid_run(record: str = "elcentro_1940_ns", scale: float = 0.1, specimen: str = "steel-column",

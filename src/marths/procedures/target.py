@@ -35,14 +35,16 @@ def serve(cfg: dict, host: str = "127.0.0.1", port: int = 0, *, max_idle_s: floa
           delay_ms: float = 0.0, faults_from_s: float = 0.0, fault_seed: int = 0, on_listen=None, log=None) -> dict:
     """Serve the configuration's plant until SIGTERM/SIGINT or ``max_idle_s`` of silence; returns what happened:
     ``host``, ``port``, ``plant``, ``stopped`` (why) and the server's counts (sessions, commands, refused, ...)."""
+    from ..blocks import SetupRuntime
     from ..net.udp import VERSION, TargetServer
 
     if max_idle_s is not None and not max_idle_s > 0:
         raise ConfigError(f"--max-idle-s {max_idle_s:g} is out of range (0, inf)")
     plant, setup = build_target(cfg)
     name = cfg["plant"]["model"]
-    server = TargetServer(plant, name, host, port, stroke_limits=getattr(setup, "stroke_limits", None), drop=drop,
-                          delay_ms=delay_ms, faults_from_s=faults_from_s, fault_seed=fault_seed, log=log)
+    limits = setup.stroke_limits if isinstance(setup, SetupRuntime) else None
+    server = TargetServer(plant, name, host, port, stroke_limits=limits, drop=drop, delay_ms=delay_ms,
+                          faults_from_s=faults_from_s, fault_seed=fault_seed, log=log)
     stop = {"why": None}
 
     def handler(signum, frame):
