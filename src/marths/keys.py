@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from .errors import ConfigError
 
 INF = math.inf
@@ -73,18 +75,204 @@ class Key:
         choices = self.allowed()
         if choices:
             return "one of " + ", ".join(str(c) for c in choices)
-        if self.lo is None and self.hi is None:
+        return range_text(self.lo, self.hi, self.lo_open, self.hi_open)
+
+
+def range_text(lo: float | None = None, hi: float | None = None, lo_open: bool = False, hi_open: bool = False) -> str:
+    """The range as the messages write it: ``[0, 1)``, ``(0, inf)`` (an infinite or missing bound is open); ""
+    when there is none."""
+    if lo is None and hi is None:
+        return ""
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None or hi == INF else f"{hi:g}"
+    return (f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}"
+            f"{')' if hi_open or hi in (None, INF) else ']'}")
+
+
+# -------------------------------------------------------- one number or one per item; one pair or one per item
+# The recurring kinds of option, one validator each: "one number for every item or one per item" (a DOF, an
+# actuator, a channel) and "one [low, high] pair for every item or one pair per item". :func:`numbers` and
+# :func:`pairs` check such a value where the items are not known yet (a Key's ``validate``: :func:`numbers_key`,
+# :func:`pairs_key`); :func:`per_item` and :func:`pair_per_item` check it against the n items and broadcast it to
+# arrays. A refusal is one line naming the key (``full``), the item count and names and the allowed range.
+
+def is_number(v) -> bool:
+    """A Python int or float (what a TOML number is), not a bool."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _outside(v: float, lo, hi, lo_open: bool, hi_open: bool, finite: bool) -> bool:
+    """Whether ``v`` is outside the range: NaN always, +-inf unless ``finite`` is False (then where the range allows
+    it: +inf passes an infinite or missing upper bound)."""
+    if math.isnan(v) or (finite and math.isinf(v)):
+        return True
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        return True
+    return hi is not None and hi != INF and (v >= hi if hi_open else v > hi)
+
+
+def _one_per(item: str | None) -> str:
+    return f", one per {item}" if item else ""
+
+
+def _in_text(rng: str) -> str:
+    return f" in {rng}" if rng else ""
+
+
+def _scalars(value, rng: str, full: str, integer: bool, item, error) -> tuple[list, bool]:
+    """(the entries of ``value`` as Python numbers, whether it was a list): one number or a non-empty list (or tuple)
+    of them, all whole numbers when ``integer``."""
+    listed = isinstance(value, (list, tuple))
+    vals = list(value) if listed else [value]
+    if not (vals and all(is_number(v) for v in vals) and (not integer or all(float(v).is_integer() for v in vals))):
+        raise error(f"{full} = {value!r} must be {'an integer' if integer else 'a number'}{_in_text(rng)} or a list "
+                    f"of them{_one_per(item)}")
+    return [int(v) if integer else float(v) for v in vals], listed
+
+
+def _check_range(vals: list, listed: bool, full: str, rng: str, bounds: tuple, finite: bool, error) -> None:
+    for i, v in enumerate(vals):
+        if _outside(float(v), *bounds, finite):
+            at = f"{full}[{i}]" if listed else full
+            if rng:
+                raise error(f"{at} = {v:g} is out of range {rng}")
+            raise error(f"{at} = {v:g} must be {'a finite number' if finite else 'a number (not NaN)'}")
+
+
+def numbers(value, full: str, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+            hi_open: bool = False, integer: bool = False, finite: bool = True, item: str | None = "DOF"):
+    """One number in the range for every item, or a non-empty list (or tuple) of them, one per item (their count
+    is checked later, by :func:`per_item`): the value as a float (an int when ``integer``) or a list of them.
+
+    Refused with a one-line :class:`ConfigError` naming ``full`` and the range: anything else (bools, strings,
+    nested lists, an empty list), non-integers when ``integer``, NaN, +-inf (unless ``finite`` is False and the
+    range allows it), a value outside [lo, hi] (``lo_open`` / ``hi_open``: that bound excluded)."""
+    rng = range_text(lo, hi, lo_open, hi_open)
+    vals, listed = _scalars(value, rng, full, integer, item, ConfigError)
+    _check_range(vals, listed, full, rng, (lo, hi, lo_open, hi_open), finite, ConfigError)
+    return vals if listed else vals[0]
+
+
+def numbers_key(default, doc: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+                hi_open: bool = False, *, integer: bool = False, optional: bool = False,
+                item: str | None = "DOF") -> Key:
+    """A key holding one number in the range for every item or a list of them, one per item (:func:`numbers`)."""
+    def validate(value, full):
+        return numbers(value, full, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, integer=integer, item=item)
+
+    return Key("any", default, doc, lo, hi, lo_open, hi_open, optional=optional, validate=validate)
+
+
+def _count_error(full: str, count: int, n: int, names, item: str, what: str, one: str) -> str:
+    of = f"the {n} {item}s ({', '.join(names)})" if names else f"{n} {item}s"
+    return f"{full} has {count} {what} for {of}; give {one} one per {item}"
+
+
+def per_item(value, n: int, full: str, names=(), *, lo: float | None = None, hi: float | None = None,
+             lo_open: bool = False, hi_open: bool = False, integer: bool = False, finite: bool = True,
+             one_list: bool = False, item: str = "DOF", error: type[Exception] = ConfigError) -> np.ndarray:
+    """One number for every item or one per item -> array (n,) (float, int64 when ``integer``).
+
+    ``value``: a number or a list, tuple or 1-D numpy array of n numbers, checked as by :func:`numbers` (range,
+    ``integer``, ``finite``); a list of one number counts as one number only when ``one_list``. ``names`` (the n
+    items' names, e.g. the DOF names) and ``item`` (the word for one item) appear in the message of a wrong count.
+    ``error`` is the exception class raised (:class:`ConfigError`; e.g. DesignError at design time)."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        value = value.tolist()
+    rng = range_text(lo, hi, lo_open, hi_open)
+    vals, listed = _scalars(value, rng, full, integer, item, error)
+    if len(vals) != n and not (len(vals) == 1 and (one_list or not listed)):
+        raise error(_count_error(full, len(vals), n, names, item, "entries", "one number or"))
+    _check_range(vals, listed, full, rng, (lo, hi, lo_open, hi_open), finite, error)
+    arr = np.array(vals, dtype=np.int64 if integer else float)
+    return arr if arr.size == n else np.full(n, arr[0])
+
+
+def _pair_rows(value) -> tuple[list | None, bool]:
+    """(the pairs of ``value``, whether it was one pair): one [low, high] or a non-empty list of them; (None, ...)
+    when it is neither."""
+    if isinstance(value, (list, tuple)) and value and all(isinstance(p, (list, tuple)) for p in value):
+        rows, single = list(value), False
+    else:
+        rows, single = [value], True
+    ok = all(isinstance(p, (list, tuple)) and len(p) == 2 and all(is_number(v) for v in p) for p in rows)
+    return (rows if ok else None), single
+
+
+def _pair_type_error(value, full: str, rng: str, labels: tuple, item) -> str:
+    return (f"{full} = {value!r} must be a pair [{labels[0]}, {labels[1]}]{_in_text(rng)} or a list of pairs"
+            f"{_one_per(item)}")
+
+
+def _check_pairs(rows: list, at, full: str, lo, hi, finite: bool, labels: tuple, error) -> None:
+    """Each pair [a, b] (floats): both in [lo, hi] and a < b; ``at(i)`` names row i after ``full``."""
+    need = f"{labels[0]} < {labels[1]}" + (f", both in {range_text(lo, hi)}" if lo is not None or hi is not None
+                                          else "")
+    for i, (a, b) in enumerate(rows):
+        if _outside(a, lo, hi, False, False, finite) or _outside(b, lo, hi, False, False, finite) or not a < b:
+            raise error(f"{full}{at(i)} = [{a:g}, {b:g}] is out of range (need {need})")
+
+
+def pairs(value, full: str, *, lo: float | None = None, hi: float | None = None, finite: bool = True,
+          labels: tuple = ("low", "high"), item: str | None = "DOF"):
+    """One pair [low, high] for every item or a non-empty list of pairs, one per item (their count is checked
+    later, by :func:`pair_per_item`): the pair (a list of two floats) or the list of pairs.
+
+    Refused with a one-line :class:`ConfigError` naming ``full`` and the range: anything else, low >= high, NaN,
+    +-inf (unless ``finite`` is False), an entry outside [lo, hi]. ``labels`` name the two entries in messages."""
+    rng = range_text(lo, hi)
+    rows, single = _pair_rows(value)
+    if rows is None:
+        raise ConfigError(_pair_type_error(value, full, rng, labels, item))
+    out = [[float(a), float(b)] for a, b in rows]
+    _check_pairs(out, lambda i: "" if single else f"[{i}]", full, lo, hi, finite, labels, ConfigError)
+    return out[0] if single else out
+
+
+def pairs_key(default, doc: str, lo: float | None = None, hi: float | None = None, *,
+              labels: tuple = ("low", "high"), item: str | None = "DOF") -> Key:
+    """A key holding one pair [low, high] (low < high, both in [lo, hi]) for every item or a list of pairs, one per
+    item (:func:`pairs`)."""
+    def validate(value, full):
+        return pairs(value, full, lo=lo, hi=hi, labels=labels, item=item)
+
+    return Key("any", default, doc, lo=lo, hi=hi, validate=validate)
+
+
+def pair_per_item(value, n: int, full: str, names=(), *, lo: float | None = None, hi: float | None = None,
+                  finite: bool = True, one_list: bool = False, labels: tuple = ("low", "high"), item: str = "DOF",
+                  error: type[Exception] = ConfigError) -> tuple[np.ndarray, np.ndarray]:
+    """One pair [low, high] for every item or one pair per item -> (low (n,), high (n,)) floats.
+
+    ``value``: a pair or a list (tuple, numpy array) of n pairs, checked as by :func:`pairs`; a list of one pair
+    counts as one pair only when ``one_list``. ``names``, ``item`` and ``error`` as for :func:`per_item`."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        value = value.tolist()
+    rows, single = _pair_rows(value)
+    if rows is None:
+        raise error(_pair_type_error(value, full, range_text(lo, hi), labels, item))
+    if len(rows) != n and not (len(rows) == 1 and (one_list or single)):
+        pair = f"[{labels[0]}, {labels[1]}]"
+        raise error(_count_error(full, len(rows), n, names, item, "pairs", f"one {pair} or {n} rows {pair},"))
+    arr = np.array(rows, dtype=float)
+
+    def at(i):
+        if single:
             return ""
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None or self.hi == INF else f"{self.hi:g}"
-        return f"{'(' if self.lo_open or self.lo is None else '['}{lo}, {hi}{')' if self.hi_open or self.hi in (None, INF) else ']'}"
+        return f"[{i}] ({item} {names[i]})" if len(rows) == n and names else f"[{i}]"
+
+    _check_pairs(arr.tolist(), at, full, lo, hi, finite, labels, error)
+    if arr.shape[0] != n:
+        arr = np.tile(arr, (n, 1))
+    return arr[:, 0].copy(), arr[:, 1].copy()
 
 
 def _positive_numbers(value, full):
-    vals = value if isinstance(value, list) else [value]
-    if (not vals or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
-            or not all(math.isfinite(v) and v > 0 for v in vals)):
-        raise ConfigError(f"{full} = {value!r} must be a number > 0 or a list of them")
+    """A number > 0 or a non-empty list of them (:func:`numbers`), returned as given (ints stay ints); a tuple is
+    refused (the keys of :mod:`marths.config` that take it are lists in TOML)."""
+    if isinstance(value, tuple):
+        raise ConfigError(f"{full} = {value!r} must be a number in (0, inf) or a list of them")
+    numbers(value, full, lo=0.0, lo_open=True, item=None)
     return value
 
 

@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 from ..blocks import Signals
-from ..keys import Key, check_options
+from ..keys import (Key, _outside, check_options, is_number, numbers_key, pair_per_item, pairs_key, per_item,
+                    range_text)
 from ..errors import ConfigError
 
 INF = math.inf
@@ -20,80 +21,37 @@ INF = math.inf
 
 # ----------------------------------------------------------------------------------------------- option helpers
 def _range_text(lo, hi, lo_open=False, hi_open=False) -> str:
-    return Key("float", 0.0, "", lo, hi, lo_open, hi_open).range_text()
+    return range_text(lo, hi, lo_open, hi_open)
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+_is_number = is_number
 
 
 def _in(v: float, lo, hi, lo_open, hi_open) -> bool:
-    if not math.isfinite(v):
-        return False
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        return False
-    if hi is not None and hi != INF and (v >= hi if hi_open else v > hi):
-        return False
-    return True
+    """Whether ``v`` is finite and in the range (an infinite ``hi`` is no bound)."""
+    return not _outside(v, lo, hi, lo_open, hi_open, True)
 
 
 def dof_key(default, doc: str, lo=None, hi=None, lo_open=False, hi_open=False, optional=False) -> Key:
-    """A key holding one number for all DOFs or a list of numbers, one per DOF, each in the range."""
-    rng = _range_text(lo, hi, lo_open, hi_open)
-
-    def validate(value, full):
-        vals = value if isinstance(value, (list, tuple)) else [value]
-        if not vals or not all(_is_number(v) for v in vals):
-            raise ConfigError(f"{full} = {value!r} must be a number in {rng} or a list of them, one per DOF")
-        for v in vals:
-            if not _in(float(v), lo, hi, lo_open, hi_open):
-                raise ConfigError(f"{full} = {float(v):g} is out of range {rng}")
-        return [float(v) for v in vals] if isinstance(value, (list, tuple)) else float(value)
-
-    return Key("any", default, doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, optional=optional,
-               validate=validate)
+    """A key holding one number for all DOFs or a list of numbers, one per DOF, each in the range
+    (:func:`marths.keys.numbers_key`)."""
+    return numbers_key(default, doc, lo, hi, lo_open, hi_open, optional=optional)
 
 
 def limits_key(default, doc: str, lo=None, hi=None) -> Key:
-    """A key holding one pair [low, high] (low < high, both in the range) or a list of pairs, one per DOF."""
-    rng = _range_text(lo, hi)
-
-    def validate(value, full):
-        pairs = value if (isinstance(value, (list, tuple)) and value
-                          and all(isinstance(p, (list, tuple)) for p in value)) else [value]
-        for p in pairs:
-            if (not isinstance(p, (list, tuple)) or len(p) != 2 or not all(_is_number(v) for v in p)):
-                raise ConfigError(f"{full} = {value!r} must be a pair [low, high] in {rng} or a list of pairs, "
-                                  "one per DOF")
-            a, b = float(p[0]), float(p[1])
-            if not (_in(a, lo, hi, False, False) and _in(b, lo, hi, False, False) and a < b):
-                raise ConfigError(f"{full} = [{a:g}, {b:g}] is out of range (need low < high, both in {rng})")
-        out = [[float(p[0]), float(p[1])] for p in pairs]
-        return out if pairs is value else out[0]
-
-    return Key("any", default, doc, lo=lo, hi=hi, validate=validate)
+    """A key holding one pair [low, high] (low < high, both in the range) or a list of pairs, one per DOF
+    (:func:`marths.keys.pairs_key`)."""
+    return pairs_key(default, doc, lo, hi)
 
 
 def _per_dof(value, n: int, full: str, dofs: Signals) -> np.ndarray:
-    """One number or one per DOF -> array (n,)."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != n:
-            raise ConfigError(f"{full} has {len(value)} entries for the {n} DOFs ({', '.join(dofs.names)}); give one "
-                              "number or one per DOF")
-        return np.array(value, dtype=float)
-    return np.full(n, float(value))
+    """One number or one per DOF -> array (n,) (:func:`marths.keys.per_item`)."""
+    return per_item(value, n, full, dofs.names)
 
 
 def _per_dof_limits(value, n: int, full: str, dofs: Signals):
-    """One pair or one pair per DOF -> (low (n,), high (n,))."""
-    if value and isinstance(value[0], (list, tuple)):
-        if len(value) != n:
-            raise ConfigError(f"{full} has {len(value)} pairs for the {n} DOFs ({', '.join(dofs.names)}); give one "
-                              "pair or one per DOF")
-        arr = np.array(value, dtype=float)
-    else:
-        arr = np.tile(np.array(value, dtype=float), (n, 1))
-    return arr[:, 0].copy(), arr[:, 1].copy()
+    """One pair or one pair per DOF -> (low (n,), high (n,)) (:func:`marths.keys.pair_per_item`)."""
+    return pair_per_item(value, n, full, dofs.names)
 
 
 def _signals(dofs, where: str) -> Signals:

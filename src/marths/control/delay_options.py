@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ..blocks import Signals
-from ..keys import Key, check_options, check_value
+from ..keys import Key, check_options, check_value, numbers, numbers_key, per_item
 from ..errors import ConfigError
 
 #: largest delay (s) any option takes
@@ -21,32 +21,17 @@ _INT_TOL = 1e-9     # a shift i T_d / dt within this (relative) of an integer is
 DEFAULT_DELAY_S = 0.01
 
 def _numbers(lo, hi, lo_open=False, hi_open=False, integer=False):
-    """Validator of a Key: one number (integer) in the range, or a non-empty list of them (one per DOF)."""
-    probe = Key("float", 0.0, "", lo, hi, lo_open, hi_open)
-    rng = probe.range_text()
-    what = "an integer" if integer else "a number"
-
+    """Validator of a Key: one number (integer) in the range, or a non-empty list of them (one per DOF)
+    (:func:`marths.keys.numbers`)."""
     def validate(value, full):
-        vals = value if isinstance(value, (list, tuple)) else [value]
-        ok = bool(vals) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
-        if ok and integer:
-            ok = all(float(v).is_integer() for v in vals)
-        if not ok:
-            raise ConfigError(f"{full} = {value!r} must be {what} in {rng} or a list of them (one per DOF)")
-        vals = [int(v) if integer else float(v) for v in vals]
-        for v in vals:
-            if not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)) \
-                    or (hi is not None and (v >= hi if hi_open else v > hi)):
-                raise ConfigError(f"{full} = {value!r} is out of range {rng} (one number or one per DOF)")
-        return vals if isinstance(value, (list, tuple)) else vals[0]
+        return numbers(value, full, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, integer=integer)
 
     return validate
 
 
 def _pkey(default, doc, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, optional=False) -> Key:
-    """A per-DOF numeric key (one number or one per DOF)."""
-    return Key("any", default, doc, lo, hi, lo_open, hi_open, optional=optional,
-               validate=_numbers(lo, hi, lo_open, hi_open, integer))
+    """A per-DOF numeric key (one number or one per DOF; :func:`marths.keys.numbers_key`)."""
+    return numbers_key(default, doc, lo, hi, lo_open, hi_open, integer=integer, optional=optional)
 
 
 def _dofs(dofs) -> Signals:
@@ -62,16 +47,7 @@ def _param(keys: dict, name: str, value, dofs: Signals, where: str, integer: boo
     full = f"{where}.{name}"
     if isinstance(value, (np.ndarray, np.generic)):
         value = value.tolist()
-    value = check_value(keys[name], value, full)
-    n = len(dofs)
-    if isinstance(value, (list, tuple)):
-        if len(value) != n:
-            raise ConfigError(f"{full} has {len(value)} values for the {n} DOFs ({', '.join(dofs.names)}); give one "
-                              "number or one per DOF")
-        arr = np.array(value, dtype=np.int64 if integer else float)
-    else:
-        arr = np.full(n, value, dtype=np.int64 if integer else float)
-    return arr
+    return per_item(check_value(keys[name], value, full), len(dofs), full, dofs.names, integer=integer)
 
 
 def _where(ctx, default: str) -> str:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError
+from ..keys import per_item
 from .adaptive_base import _check_dt, _is_number, _signals
 
 
@@ -55,12 +56,9 @@ class KalmanForceEstimator:
         self.reset()
 
     def _positive(self, v, key, zero=False):
-        arr = np.atleast_1d(np.asarray(v, float))
-        if arr.shape not in ((1,), (self.n,)) or not np.all(np.isfinite(arr)) or \
-                not np.all(arr >= 0 if zero else arr > 0):
-            raise ConfigError(f"KalmanForceEstimator: {key} = {v!r} must be a number in "
-                              f"{'[0' if zero else '(0'}, inf) or one per DOF ({self.n})")
-        return np.broadcast_to(arr, (self.n,)).copy()
+        """A number > 0 (>= 0 when ``zero``) or one per DOF -> (n,) (:func:`marths.keys.per_item`)."""
+        return per_item(v, self.n, f"KalmanForceEstimator: {key}", self.dofs.names, lo=0.0, lo_open=not zero,
+                        one_list=True)
 
     def reset(self) -> None:
         self.force[:] = 0.0

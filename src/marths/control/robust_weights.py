@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError
+from ..keys import per_item
 from .design import _ROT, LQGParameters
 
 # ----------------------------------------------------------------------------------------------- bilinear transform
@@ -68,14 +69,8 @@ def warped_frequency(f_hz, dt: float) -> np.ndarray:
 
 # ----------------------------------------------------------------------------------------------------- the weights
 def _per_dof(value, n: int, what: str) -> np.ndarray:
-    v = np.asarray(value, float).ravel()
-    if v.size == 1:
-        v = np.full(n, float(v[0]))
-    if v.size != n:
-        raise DesignError(f"{what} has {v.size} values for {n} DOFs")
-    if not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise DesignError(f"{what} must be positive and finite, got {v.tolist()}")
-    return v
+    """A number > 0 for every DOF or one per DOF -> (n,); a refusal is a DesignError (:func:`marths.keys.per_item`)."""
+    return per_item(value, n, what, lo=0.0, lo_open=True, one_list=True, error=DesignError)
 
 
 @dataclass(frozen=True)

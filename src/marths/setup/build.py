@@ -17,7 +17,7 @@ from __future__ import annotations
 import copy
 import math
 
-from ..keys import Key
+from ..keys import Key, numbers, pairs
 from ..errors import ConfigError
 from .actuators import ActuatorSetup
 from .common import DEFAULT_STROKE_MM
@@ -52,23 +52,16 @@ def _lengths(value, full):
 
 
 def _stroke_rows(value, full):
-    """[min, max] for every actuator, or one [min, max] row per actuator."""
-    if isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                           for v in value):
-        value = [list(value)]
-    if (not isinstance(value, list) or not value or not all(isinstance(r, list) and len(r) == 2 for r in value)
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for r in value for v in r)):
-        raise ConfigError(f"{full} = {value!r} must be [min, max] or one [min, max] row per actuator")
-    return [[float(v) for v in r] for r in value]
+    """[min, max] for every actuator, or one [min, max] row per actuator (min < max, finite): the rows, a list."""
+    rows = pairs(value, full, labels=("min", "max"), item="actuator")
+    return rows if isinstance(rows[0], list) else [rows]
 
 
 def _numbers_or_number(value, full):
-    """A number for every actuator, or one per actuator."""
-    vals = [value] if isinstance(value, (int, float)) and not isinstance(value, bool) else value
-    if not isinstance(vals, list) or not vals or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                         for v in vals):
-        raise ConfigError(f"{full} = {value!r} must be a number or a list of numbers")
-    return [float(v) for v in vals]
+    """A number for every actuator, or one per actuator (+-inf allowed, not NaN): a list of floats (the range is
+    checked with the actuator count, by :func:`marths.setup.common.capacities`)."""
+    vals = numbers(value, full, finite=False, item="actuator")
+    return vals if isinstance(vals, list) else [vals]
 
 
 def _common_keys() -> dict:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..blocks import Signals
 from ..errors import ConfigError
+from ..keys import pair_per_item, per_item
 
 #: a layout whose (scaled) Jacobian at home has a condition number above this is refused as singular
 CONDITION_LIMIT = 1e8
@@ -62,37 +63,25 @@ def finite_array(value, full: str, what: str) -> np.ndarray:
 
 def stroke_limits(value, n: int, full: str, actuators: tuple) -> np.ndarray:
     """(n, 2) stroke ranges [min, max] with min <= 0 <= max and min < max, from ``value``: None (the default range
-    for every actuator), one [min, max] pair (for every actuator) or n rows."""
+    for every actuator), one [min, max] pair (for every actuator) or n rows (a list of one row: every actuator)."""
     if value is None:
         value = [list(DEFAULT_STROKE_MM)]
-    arr = finite_array(value, full, f"[min, max] or {n} rows [min, max], finite")
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] not in (1, n):
-        raise ConfigError(f"{full} has shape {arr.shape}: give one [min, max] or {n} rows [min, max] "
-                          f"(one per actuator)")
-    arr = np.ascontiguousarray(np.broadcast_to(arr, (n, 2)), dtype=float)
-    bad = np.flatnonzero(~((arr[:, 0] < arr[:, 1]) & (arr[:, 0] <= 0.0) & (arr[:, 1] >= 0.0)))
+    lo, hi = pair_per_item(value, n, full, actuators, one_list=True, labels=("min", "max"), item="actuator")
+    bad = np.flatnonzero(~((lo <= 0.0) & (hi >= 0.0)))
     if bad.size:
         i = int(bad[0])
-        raise ConfigError(f"{full} row {i} (actuator {actuators[i]}) = [{arr[i, 0]:g}, {arr[i, 1]:g}] must be "
+        raise ConfigError(f"{full} row {i} (actuator {actuators[i]}) = [{lo[i]:g}, {hi[i]:g}] must be "
                           "[min, max] with min <= 0 <= max and min < max (the home stroke 0 must be in range)")
-    return arr
+    return np.ascontiguousarray(np.column_stack((lo, hi)), dtype=float)
 
 
 def capacities(value, n: int, full: str, unit: str) -> np.ndarray:
-    """(n,) positive capacities (force in kN, velocity in mm/s); None: unknown (inf); one number: every actuator."""
+    """(n,) positive capacities (force in kN, velocity in mm/s; inf: no limit) from ``value``: None (unknown:
+    inf), one number (every actuator) or one per actuator (a list of one number: every actuator)."""
     if value is None:
         return np.full(n, np.inf)
-    try:
-        arr = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{full} = {value!r} must be {n} positive numbers ({unit})") from None
-    if arr.size == 1:
-        arr = np.full(n, arr[0])
-    if arr.shape != (n,):
-        raise ConfigError(f"{full} has {arr.size} entries for {n} actuators")
-    if not (np.all(arr > 0) and not np.isnan(arr).any()):
+    arr = per_item(value, n, full, finite=False, one_list=True, item="actuator")
+    if not np.all(arr > 0):
         raise ConfigError(f"{full} = {arr.tolist()} must be > 0 ({unit}; leave it out when unknown)")
     return arr
 
