@@ -1,5 +1,5 @@
-"""The real-time executive: the run's state machine, its interlocks, the ramps that bring the commands to rest, the
-clock.
+"""The real-time executive: the run's state machine, its interlocks' actions, the ramps that bring the commands to
+rest, the clock.
 
 States::
 
@@ -22,189 +22,36 @@ States::
   handler, a console thread); the loop acts on them at the next step.
 * The **clock** is free-running (as fast as possible) or the wall clock: each step starts at its deadline; after a
   miss the deadlines are re-based on the late step (no catch-up bursts).
+
+The :class:`Executive` owns the run: the loop (:mod:`marths.loop.hybrid`) does the arithmetic of each step and hands
+the executive what the step's interlocks found; the executive decides (:meth:`Executive.decide`), moves the state,
+counts the ramps and the deadline misses of its clock. Its pieces, each re-exported here: the vocabulary
+(:mod:`~marths.loop.states`), the numba kernels (:mod:`~marths.loop.kernels`), the policy
+(:mod:`~marths.loop.policy`), the clocks and timing figures (:mod:`~marths.loop.clock`) and the CPU shield
+(:mod:`~marths.loop.shield`).
 """
 
 from __future__ import annotations
 
-import errno
-import math
 import os
 import signal
 import struct
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-from numba import njit
+from ..errors import ConfigError, InterlockError
+from .clock import FreeClock, WallClock, timing_summary
+from .kernels import check_readings, ramp_step
+from .policy import ExecutivePolicy, policy_from_config
+from .shield import PROC, shield_cpus, unshield_cpus
+from .states import (ABORT, ABORTED, ACTION_NAMES, ACTIONS, ARMED, CONTINUE, FINISHED, FORCE, HOLD, HOLDING, IDLE,
+                     KERNEL_INTERLOCKS, RAMP_IN, RAMP_OUT, RUNNING, STATE_NAMES, STUCK, TRACKING, VELOCITY)
 
-from ..errors import ConfigError
-
-# states
-IDLE, ARMED, RAMP_IN, RUNNING, HOLDING, RAMP_OUT, FINISHED, ABORTED = range(8)
-STATE_NAMES = ("idle", "armed", "ramp-in", "running", "holding", "ramp-out", "finished", "aborted")
-# actions
-CONTINUE, HOLD, ABORT = 0, 1, 2
-ACTIONS = {"continue": CONTINUE, "hold": HOLD, "abort": ABORT}
-ACTION_NAMES = {v: k for k, v in ACTIONS.items()}
-# interlocks checked by the kernel (codes), in the order they are reported
-VELOCITY, FORCE, TRACKING, STUCK = 1, 2, 3, 4
-KERNEL_INTERLOCKS = {VELOCITY: "velocity", FORCE: "force", TRACKING: "tracking-error", STUCK: "stuck-sensor"}
-
-
-@njit(cache=True)
-def check_readings(q, q_prev, v_dt, tau, f_cap, y, r, e_lim, tracking, s, s_prev, stuck, stuck_n, move_eps):
-    """One step of the kernel interlocks; returns code * 10000 + channel of the first one tripped, or -1.
-
-    velocity: |q - q_prev| > v_max dt; force: |tau| > capacity; tracking (when ``tracking``): |y - r| > e_lim;
-    stuck sensor: a reading exactly equal to the previous one for ``stuck_n`` consecutive steps while some command
-    moves more than ``move_eps``. ``stuck`` (per sensor) counts, ``s_prev`` is updated here.
-    """
-    out = -1
-    moving = False
-    for i in range(q.shape[0]):
-        d = abs(q[i] - q_prev[i])
-        if d > move_eps:
-            moving = True
-        if out < 0 and d > v_dt[i]:
-            out = VELOCITY * 10000 + i
-    for i in range(tau.shape[0]):
-        if out < 0 and abs(tau[i]) > f_cap[i]:
-            out = FORCE * 10000 + i
-    if tracking:
-        for i in range(y.shape[0]):
-            if out < 0 and abs(y[i] - r[i]) > e_lim[i]:
-                out = TRACKING * 10000 + i
-    for i in range(s.shape[0]):
-        if moving and s[i] == s_prev[i]:
-            stuck[i] += 1
-        else:
-            stuck[i] = 0
-        s_prev[i] = s[i]
-        if out < 0 and stuck_n > 0 and stuck[i] >= stuck_n:
-            out = STUCK * 10000 + i
-    return out
-
-
-@njit(cache=True)
-def ramp_step(q, v, target, to_target, rate, accel, dt, lo, hi):
-    """One sample of the ramp: rate-limit the command velocity ``v`` to ``rate`` and bring it to zero (hold) or to
-    the profile that stops at ``target`` (``to_target``) with at most ``accel``; ``q`` advances by v dt, clipped to
-    [lo, hi]. Returns True when every actuator is at rest (and at the target when ``to_target``)."""
-    done = True
-    for i in range(q.shape[0]):
-        vi = v[i]
-        if vi > rate[i]:
-            vi = rate[i]
-        elif vi < -rate[i]:
-            vi = -rate[i]
-        if to_target:
-            e = target[i] - q[i]
-            vd = math.sqrt(2.0 * accel[i] * abs(e))
-            if vd > rate[i]:
-                vd = rate[i]
-            if vd > abs(e) / dt:          # the last sample lands on the target
-                vd = abs(e) / dt
-            if e < 0.0:
-                vd = -vd
-        else:
-            vd = 0.0
-        dv = vd - vi
-        a = accel[i] * dt
-        if dv > a:
-            dv = a
-        elif dv < -a:
-            dv = -a
-        vi += dv
-        qi = q[i] + vi * dt
-        if qi > hi[i]:
-            qi = hi[i]
-            vi = 0.0
-        elif qi < lo[i]:
-            qi = lo[i]
-            vi = 0.0
-        q[i] = qi
-        v[i] = vi
-        if abs(vi) > 1e-9 or (to_target and abs(target[i] - qi) > 1e-9):
-            done = False
-    return done
-
-
-def _per_actuator(value, n, default, what):
-    if value is None:
-        arr = np.full(n, float(default)) if np.isscalar(default) else np.asarray(default, float)
-    else:
-        arr = np.asarray(value, float).ravel()
-        if arr.size == 1:
-            arr = np.full(n, float(arr[0]))
-    if arr.shape != (n,) or np.any(~(arr > 0)):
-        raise ConfigError(f"{what}: one value > 0, or one per actuator ({n}), is needed")
-    return arr
-
-
-@dataclass
-class ExecutivePolicy:
-    """What the executive does (``[interlocks]`` and ``[executive]``): an action per interlock and the ramps.
-
-    Units are the setup's: actuator strokes (mm for the built-in setups) per s and per s^2, forces (kN), DOF units.
-    """
-
-    stroke: int = ABORT
-    velocity: int = ABORT
-    force: int = ABORT
-    tracking: int = HOLD
-    non_finite: int = ABORT
-    stuck: int = ABORT
-    deadline: int = HOLD
-    plant_health: int = HOLD                     # the plant's health() reports a fault (stale network data, ...)
-    velocity_limit: np.ndarray | None = None     # per actuator; default the setup's velocity capacities
-    force_limit: np.ndarray | None = None        # per load cell; default the setup's force capacities
-    tracking_limit: np.ndarray | None = None     # per DOF; default none (inf)
-    stuck_samples: int = 0                       # 0: no stuck-sensor check
-    move_eps: float = 1e-3                       # a command moves when it changes by more than this per step
-    deadline_misses: int = 10                    # consecutive misses that trip the watchdog
-    ramp_rate: np.ndarray | float = 50.0         # per actuator, units/s
-    ramp_accel: np.ndarray | float = 1000.0      # per actuator, units/s^2
-    ramp_in_s: float = 0.0
-    hold_timeout_s: float = 2.0
-    unload: bool = False
-    settle_s: float = 0.05                       # after coming to rest, hold this long before ending
-
-
-def policy_from_config(cfg: dict, setup) -> ExecutivePolicy:
-    """The policy of ``[interlocks]`` and ``[executive]`` for ``setup`` (its capacities as the default limits)."""
-    il, ex = cfg["interlocks"], cfg["executive"]
-    na, nd = len(setup.actuators), len(setup.dofs)
-    vel = il["velocity_limit"] if il["velocity_limit"] is not None else getattr(setup, "velocity_limit", None)
-    frc = il["force_limit"] if il["force_limit"] is not None else getattr(setup, "force_capacity", None)
-
-    def vec(value, n, what):
-        if value is None:
-            return np.full(n, np.inf)
-        arr = np.asarray(value, float).ravel()
-        arr = np.full(n, float(arr[0])) if arr.size == 1 else arr
-        if arr.shape != (n,):
-            raise ConfigError(f"{what} has {arr.size} values, {n} are needed (or one for all)")
-        return np.where(np.isfinite(arr) & (arr > 0), arr, np.inf)
-
-    trk = il["tracking_limit"]
-    rot = setup.dofs.rotational()
-    if trk is not None:
-        t = vec(trk, nd, "interlocks.tracking_limit")
-        t = np.where(rot, np.radians(t), t)  # rotations given in degrees
-    else:
-        t = np.full(nd, np.inf)
-    return ExecutivePolicy(
-        stroke=ACTIONS[il["stroke"]], velocity=ACTIONS[il["velocity"]], force=ACTIONS[il["force"]],
-        tracking=ACTIONS[il["tracking"]], non_finite=ACTIONS[il["non_finite"]], stuck=ACTIONS[il["stuck_sensor"]],
-        deadline=ACTIONS[il["deadline"]], plant_health=ACTIONS[il["plant_health"]],
-        velocity_limit=vec(vel, na, "interlocks.velocity_limit"),
-        force_limit=vec(frc, len(setup.load_cell_channels), "interlocks.force_limit"),
-        tracking_limit=t, stuck_samples=int(il["stuck_samples"]), move_eps=float(il["move_eps"]),
-        deadline_misses=int(il["deadline_misses"]),
-        ramp_rate=_per_actuator(ex["ramp_rate"], na, 50.0, "executive.ramp_rate"),
-        ramp_accel=_per_actuator(ex["ramp_accel"], na, 1000.0, "executive.ramp_accel"),
-        ramp_in_s=float(ex["ramp_in_s"]), hold_timeout_s=float(ex["hold_timeout_s"]), unload=bool(ex["unload"]),
-        settle_s=float(ex["settle_s"]))
+__all__ = ["IDLE", "ARMED", "RAMP_IN", "RUNNING", "HOLDING", "RAMP_OUT", "FINISHED", "ABORTED", "STATE_NAMES",
+           "CONTINUE", "HOLD", "ABORT", "ACTIONS", "ACTION_NAMES", "VELOCITY", "FORCE", "TRACKING", "STUCK",
+           "KERNEL_INTERLOCKS", "check_readings", "ramp_step", "ExecutivePolicy", "policy_from_config", "Transition",
+           "Executive", "SignalHandlers", "FreeClock", "WallClock", "realtime_snapshot", "restore_realtime",
+           "CPU_LATENCY_DEVICE", "PROC", "shield_cpus", "unshield_cpus", "apply_realtime", "timing_summary"]
 
 
 @dataclass
@@ -223,7 +70,12 @@ class Transition:
 
 @dataclass
 class Executive:
-    """The run's state and its trail; operator calls set requests that the loop acts on at its next step."""
+    """The run's state and its trail; operator calls set requests that the loop acts on at its next step.
+
+    The loop drives one run through :meth:`begin`, :meth:`armed`, :meth:`started`, then every sample k
+    :meth:`decide` (the step's action), :meth:`ramp_in_share`, :meth:`ramped`, :meth:`stepped`, :meth:`end`,
+    :meth:`settled` and :meth:`wait` (the clock); :meth:`fail` and :meth:`out_of_room` end it early.
+    """
 
     policy: ExecutivePolicy = field(default_factory=ExecutivePolicy)
     state: int = IDLE
@@ -236,6 +88,16 @@ class Executive:
     gated: bool = False        # the loop waits in idle for the operator's arm and in armed for the start (a console)
     _arm: bool = False
     _start: bool = False
+    # the run in progress (set by begin)
+    dt: float = 1e-3           # the loop's step, s
+    clock: FreeClock | None = None   # the run's clock: FreeClock (free-running) or WallClock (paced)
+    misses: int = 0            # deadlines missed so far
+    _consecutive: int = 0      # deadlines missed in a row (the watchdog's count)
+    _ramp_k: int = 0           # samples into a ramp-in, a hold or the settling at rest
+    _ramp_in: int = 0          # samples of a ramp-in (the policy's ramp_in_s; at least 0.2 s after a resume)
+    _hold_steps: int = 0       # samples a hold waits for a resume (the policy's hold_timeout_s)
+    _settle: int = 0           # samples at rest before the run ends (the policy's settle_s)
+    _final: int = FINISHED     # the state the run ends in once at rest
 
     # -- operator calls (thread- and signal-safe: they only set flags)
     def hold(self, reason: str = "operator hold") -> None:
@@ -262,7 +124,6 @@ class Executive:
         console publishes the state). Not gated: True at once."""
         if not self.gated:
             return True
-        flag = "_arm" if what == "arm" else "_start"
         try:
             with SignalHandlers(self):
                 while True:
@@ -273,14 +134,21 @@ class Executive:
                         self.tripped, self.reason = "operator", why
                         self._request, self._request_reason = CONTINUE, ""
                         return False
-                    if getattr(self, flag):
-                        setattr(self, flag, False)
+                    if self._take_gate(what):
                         self._request, self._request_reason = CONTINUE, ""   # a hold asked before the start
                         return True
                     time.sleep(poll_s)
         except KeyboardInterrupt:
             self.tripped, self.reason = "operator", f"interrupted by the user (Ctrl-C) before the {what}"
             return False
+
+    def _take_gate(self, what: str) -> bool:
+        """Whether the operator's arm (``what`` = "arm") or start came, cleared once taken."""
+        if what == "arm":
+            came, self._arm = self._arm, False
+        else:
+            came, self._start = self._start, False
+        return came
 
     # -- used by the loop
     def go(self, to: int, k: int, dt: float, reason: str = "") -> None:
@@ -302,6 +170,133 @@ class Executive:
 
     def trail_dicts(self) -> list[dict]:
         return [t.as_dict() for t in self.trail]
+
+    # -- the run: the loop calls these, in its thread
+    def begin(self, dt: float, clock: FreeClock) -> None:
+        """A new run at the loop's step ``dt`` (s) on ``clock``: the trail cleared, idle, nothing tripped, no deadline
+        missed; the policy's ramp-in, hold timeout and settling time counted in samples of ``dt``."""
+        pol = self.policy
+        self.dt, self.clock = dt, clock
+        self._ramp_in = max(0, int(round(pol.ramp_in_s / dt)))
+        self._hold_steps = int(round(pol.hold_timeout_s / dt))
+        self._settle = max(0, int(round(pol.settle_s / dt)))
+        self._ramp_k, self._final, self.misses, self._consecutive = 0, FINISHED, 0, 0
+        self.trail = []
+        self.state = IDLE
+        self.tripped, self.reason = "", ""
+
+    def armed(self) -> None:
+        """The blocks are reset and the first reading is taken (a gated run: the operator armed it)."""
+        self.go(ARMED, 0, self.dt, ("operator arm: " if self.gated else "") + "blocks reset, first reading taken")
+
+    def started(self) -> None:
+        """The test starts (a gated run: the operator started it): it ramps in (``ramp_in_s`` > 0) or runs."""
+        self.go(RAMP_IN if self._ramp_in else RUNNING, 0, self.dt, "operator start" if self.gated else "start")
+
+    def ramp_in_share(self) -> float:
+        """The share of the new command at this ramp-in sample, rising from the held command (0) to the new one (1)
+        as a smooth step over the ramp-in."""
+        s = min(1.0, (self._ramp_k + 1) / self._ramp_in) if self._ramp_in else 1.0
+        return s * s * (3.0 - 2.0 * s)
+
+    def decide(self, trip: int, name: str, why: str, fault, k: int) -> tuple[int, bool]:
+        """The action of sample ``k``: the interlocks' (action ``trip``, interlock ``name``, reason ``why``;
+        CONTINUE when none tripped), overridden by a stronger operator request, by the substructure's ``fault`` (a
+        non-empty reason aborts) and by the deadline watchdog (a stronger action after ``deadline_misses``
+        consecutive misses). While the test runs, ramps in or holds, the action is taken: hold, or ramp out to an
+        abort; the first interlock (or an abort) is the run's :attr:`tripped` and :attr:`reason`. Then a resume
+        asked while holding ramps back in. Returns (the action, whether the command is held at the last one sent)."""
+        pol, dt = self.policy, self.dt
+        req, req_why = self.take_request()
+        if req > trip:
+            trip, name, why = req, "operator", req_why or "operator request"
+        if fault:   # the cause of whatever else this step trips (a target frozen mid-motion)
+            trip, name, why = ABORT, "substructure", fault
+        if self._consecutive >= pol.deadline_misses > 0 and pol.deadline > trip:
+            trip, name = pol.deadline, "deadline"
+            why = f"{self._consecutive} consecutive deadlines missed at t = {k * dt:.3f} s"
+            self._consecutive = 0
+        held = False
+        state = self.state
+        if trip != CONTINUE and state in (RUNNING, RAMP_IN, HOLDING):
+            if not self.tripped or trip == ABORT:
+                self.tripped, self.reason = name, why
+            if trip == HOLD and state != HOLDING:
+                self.go(HOLDING, k, dt, f"{name}: {why}")
+                self._ramp_k = 0
+            elif trip == ABORT:
+                self.go(RAMP_OUT, k, dt, f"{name}: {why}")
+                self._final = ABORTED
+                self._ramp_k = 0
+            held = True
+        if self.state == HOLDING and self.take_resume():
+            self.go(RAMP_IN, k, dt, "operator resume")
+            self._ramp_in = max(self._ramp_in, int(round(0.2 / dt)))
+            self._ramp_k = 0
+        return trip, held
+
+    def ramped(self, rest: bool, k: int) -> None:
+        """Sample ``k`` of a hold or a ramp-out was taken (``rest``: every actuator at rest): a hold that outlasts
+        its timeout ramps out to an abort; ramping out, the samples at rest count toward the settling time."""
+        if self.state == HOLDING:
+            self._ramp_k += 1
+            if self._ramp_k > self._hold_steps:
+                self.go(RAMP_OUT, k, self.dt, f"held {self.policy.hold_timeout_s:g} s without a resume")
+                self._final = ABORTED
+                self._ramp_k = 0
+        elif rest:
+            self._ramp_k += 1
+
+    def stepped(self, k: int) -> None:
+        """The substructure took its step at sample ``k``: a ramp-in that is complete runs from sample k + 1."""
+        if self.state == RAMP_IN:
+            self._ramp_k += 1
+            if self._ramp_k >= self._ramp_in:
+                self.go(RUNNING, k + 1, self.dt, "ramped in")
+
+    def end(self, k: int, reason: str) -> None:
+        """The test is over from sample ``k`` (the end of the record, or the substructure ended it): ramp out."""
+        self.go(RAMP_OUT, k, self.dt, reason)
+        self._ramp_k = 0
+
+    def settled(self, k: int) -> bool:
+        """After ``k`` samples: True when the run ramped out and stayed at rest for the settling time; it ends then
+        (finished, or aborted after a trip)."""
+        if self.state == RAMP_OUT and self._ramp_k > self._settle:
+            final = self._final
+            self.go(final, k, self.dt, "at rest" if final == FINISHED else "at rest after the trip")
+            return True
+        return False
+
+    def wait(self, now_ns: int) -> tuple[int, bool]:
+        """The clock waits for the next step's deadline (``now_ns``: perf_counter_ns after this step's work); returns
+        (its lateness, ns; whether it missed). The deadline watchdog counts the misses in a row."""
+        late, miss = self.clock.wait(now_ns)
+        if miss:
+            self.misses += 1
+            self._consecutive += 1
+        else:
+            self._consecutive = 0
+        return late, miss
+
+    def out_of_room(self, k: int) -> None:
+        """The record's room for the ramps ran out after ``k`` samples: aborted."""
+        self.go(ABORTED, k, self.dt, "the record's room for the ramp ran out")
+        self._final = ABORTED
+
+    def fail(self, exc: BaseException, k: int) -> None:
+        """The run stopped at sample ``k`` on ``exc`` (an :class:`~marths.errors.InterlockError`, Ctrl-C, a block's
+        exception): aborted, the reason said."""
+        dt = self.dt
+        if isinstance(exc, InterlockError):
+            self.tripped, self.reason = self.tripped or "interlock", str(exc)
+            self.go(ABORTED, k, dt, str(exc))
+        elif isinstance(exc, KeyboardInterrupt):
+            self.tripped, self.reason = "operator", f"interrupted by the user at t = {k * dt:.3f} s"
+            self.go(ABORTED, k, dt, self.reason)
+        else:
+            self.tripped, self.reason = "error", f"{type(exc).__name__}: {exc} at t = {k * dt:.3f} s"
+            self.go(ABORTED, k, dt, self.reason)
 
 
 class SignalHandlers:
@@ -338,67 +333,7 @@ class SignalHandlers:
         return False
 
 
-# ----------------------------------------------------------------------------------------------------------- clock
-class FreeClock:
-    """As fast as possible (rehearsal, campaigns): no waiting, no deadlines."""
-
-    realtime = False
-
-    def __init__(self, period_s: float):
-        self.period_ns = int(round(period_s * 1e9))
-
-    def start(self, now_ns: int) -> None:
-        self.deadline = now_ns
-
-    def wait(self, now_ns: int) -> tuple[int, bool]:
-        """Called after a step's work; returns (lateness of the next step's start in ns, missed)."""
-        return 0, False
-
-
-class WallClock(FreeClock):
-    """Each step starts at its deadline (sleeping, then spinning the last ``spin_us``); a step that starts late
-    re-bases the deadlines on itself: the next deadline is one period after the late start, never a burst."""
-
-    realtime = True
-
-    def __init__(self, period_s: float, spin_us: float = 300.0, clock=None, sleep=None, yield_gil: bool = False):
-        """``spin_us``: the last part of each wait is a busy wait (the sleep before it may overrun by tens of us;
-        a spin of the whole period keeps the CPU awake, at the price of the core)."""
-        super().__init__(period_s)
-        self.spin_ns = int(spin_us * 1e3)
-        self._clock = clock or time.perf_counter_ns
-        self._sleep = sleep or time.sleep
-        self.yield_gil = bool(yield_gil)
-
-    def start(self, now_ns: int) -> None:
-        self.deadline = now_ns + self.period_ns
-
-    def wait(self, now_ns: int) -> tuple[int, bool]:
-        """Wait for the next deadline; returns (lateness of the next step's start, ns; whether it is late)."""
-        clock = self._clock
-        d = self.deadline
-        if now_ns > d:                       # the next step is already late: start it now, re-base on it
-            self.deadline = now_ns + self.period_ns
-            return now_ns - d, True
-        rest = d - now_ns - self.spin_ns
-        if rest > 0:
-            self._sleep(rest / 1e9)
-        t = clock()
-        if self.yield_gil:                   # let a model thread run while waiting (a few us of jitter)
-            while t < d:
-                time.sleep(0)
-                t = clock()
-        else:
-            while t < d:
-                t = clock()
-        late = t - d
-        if late > self.period_ns // 10:      # woken too late (the sleep overran): a miss, and re-base on it
-            self.deadline = t + self.period_ns
-            return late, True
-        self.deadline = d + self.period_ns
-        return late, False
-
-
+# ------------------------------------------------------------------------------------- the process's real-time settings
 def realtime_snapshot() -> dict:
     """What :func:`apply_realtime` changes in this process (its CPUs, its scheduling policy and priority), to be
     put back by :func:`restore_realtime` when the run is over (a Python session that ran a real-time test is left
@@ -447,111 +382,6 @@ def restore_realtime(snap: dict, locked: bool = False) -> None:
 
 
 CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
-PROC = "/proc"
-
-
-def _stat(tid: int):
-    """(parent pid, start time in clock ticks since boot) of a task, from /proc/TID/stat (fields 4 and 22); a task
-    id is reused only by another task, with another start time. None when it is gone."""
-    try:
-        with open(f"{PROC}/{tid}/stat") as fh:
-            st = fh.read()
-        f = st[st.rindex(")") + 2:].split()
-        return int(f[1]), int(f[19])
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def _tasks():
-    """Every (process id, thread id) of the machine that can be read."""
-    try:
-        pids = [int(d) for d in os.listdir(PROC) if d.isdigit()]
-    except OSError:
-        return
-    for pid in pids:
-        try:
-            tids = [int(t) for t in os.listdir(f"{PROC}/{pid}/task")]
-        except OSError:
-            continue
-        for tid in tids:
-            yield pid, tid
-
-
-def _now_ticks() -> int:
-    return int(time.clock_gettime(time.CLOCK_BOOTTIME) * os.sysconf("SC_CLK_TCK"))
-
-
-def shield_cpus(cpus) -> tuple[dict, int]:
-    """Move every thread of every other process off ``cpus`` (the loop's), as ``tuna --isolate`` does on a machine
-    without an isolated core: what the loop's sleep leaves of its CPU then stays idle instead of running another
-    program on its caches. A thread allowed on ``cpus`` only (a per-CPU kernel thread, another pinned loop) is left
-    alone, and so is this process. Returns (what :func:`unshield_cpus` needs to put them back, threads not
-    permitted)."""
-    cpus = set(cpus)
-    me = os.getpid()
-    moved, refused = {}, 0
-    since = _now_ticks()
-    for pid, tid in _tasks():
-        if pid == me:
-            continue
-        try:
-            old = set(os.sched_getaffinity(tid))
-        except OSError:
-            continue
-        rest = old - cpus
-        if not (old & cpus) or not rest:
-            continue
-        st = _stat(tid)
-        try:
-            os.sched_setaffinity(tid, rest)
-        except OSError as exc:
-            refused += exc.errno == errno.EPERM     # another user's (not a thread the kernel binds: EINVAL)
-            continue
-        if st is not None:
-            moved[tid] = (st[1], old, rest)
-    return {"since": since, "moved": moved}, refused
-
-
-def unshield_cpus(shield: dict) -> int:
-    """Undo :func:`shield_cpus`: each moved thread that still exists (the same start time) and still has the CPUs it
-    was given gets its own back (one that changed them meanwhile keeps its choice); so do the threads and children
-    that moved ones started meanwhile (they inherited the CPUs they were given). Returns the threads restored."""
-    moved = shield.get("moved", {})
-    if not moved:
-        return 0
-    back = {}                                   # tid -> (CPUs given, CPUs to put back)
-    n = 0
-    for tid, (start, old, rest) in moved.items():
-        st = _stat(tid)
-        if st is None or st[1] != start:
-            continue
-        back[tid] = (rest, old)
-        try:
-            if set(os.sched_getaffinity(tid)) == rest:
-                os.sched_setaffinity(tid, old)
-                n += 1
-        except OSError:
-            continue
-    since = shield.get("since", 0)
-    young = []
-    for pid, tid in _tasks():
-        if tid in moved:
-            continue
-        st = _stat(tid)
-        if st is not None and st[1] >= since:
-            young.append((st[1], pid, tid, st[0]))
-    for _, pid, tid, ppid in sorted(young):     # parents before children
-        src = back.get(pid) if pid != tid else back.get(ppid)   # a new thread: its process's; a new process: its parent's
-        if src is None:
-            continue
-        back[tid] = src
-        try:
-            if set(os.sched_getaffinity(tid)) == src[0]:
-                os.sched_setaffinity(tid, src[1])
-                n += 1
-        except OSError:
-            continue
-    return n
 
 
 def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=None, shield=False, strict=True,
@@ -624,27 +454,3 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=No
                          f"{sorted(mine)} (not permitted); {len(moved)} were")
     return notes
 
-
-def timing_summary(compute_ns: np.ndarray, lateness_ns: np.ndarray, missed: np.ndarray, starts_ns: np.ndarray,
-                   period_s: float) -> dict:
-    """Per-step compute time and lateness percentiles, deadline misses (count and longest run), the closest and
-    widest spacing of consecutive plant steps (jitter)."""
-    n = len(compute_ns)
-    if n == 0:
-        return {"deadline_misses": 0, "longest_miss_run": 0, "lateness_us_p99": None, "compute_us_p999": None}
-    c = compute_ns / 1e3
-    lat = lateness_ns / 1e3
-    runs, cur = 0, 0
-    for m in missed:
-        cur = cur + 1 if m else 0
-        runs = max(runs, cur)
-    out = {"deadline_misses": int(np.count_nonzero(missed)), "longest_miss_run": int(runs),
-           "lateness_us_p50": float(np.percentile(lat, 50)), "lateness_us_p99": float(np.percentile(lat, 99)),
-           "lateness_us_max": float(lat.max()), "compute_us_p50": float(np.percentile(c, 50)),
-           "compute_us_p99": float(np.percentile(c, 99)), "compute_us_p999": float(np.percentile(c, 99.9)),
-           "compute_us_max": float(c.max())}
-    if n > 1:
-        gaps = np.diff(starts_ns) / 1e3
-        out.update({"step_gap_us_min": float(gaps.min()), "step_gap_us_max": float(gaps.max()),
-                    "jitter_us_p99": float(np.percentile(np.abs(gaps - period_s * 1e6), 99))})
-    return out
