@@ -301,6 +301,6 @@ def test_docs_blocks_lists_every_protocol_and_capability():
     assert len(protocols) >= 27
     missing = [n for n in protocols if f"| `{n}` |" not in section]
     assert not missing, f"docs/blocks.md section 7 does not list {missing}"
-    collaborators = {"LiveView", "KeepsOffCpus"}
+    collaborators = {"LiveView", "KeepsOffCpus", "LiveFinishing"}
     contracts = {"Substructure", "Compensator", "SetupRuntime", "Setup", "Plant"}
     assert set(protocols) - contracts - collaborators == set(CAPABILITIES)

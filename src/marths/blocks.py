@@ -441,6 +441,58 @@ class KeepsOffCpus(Protocol):
     def keep_off(self, cpus) -> list: ...
 
 
+@runtime_checkable
+class LiveFinishing(Protocol):
+    """``finished(output, status, reason, summary)``: a live view is told once, after the record is written, how the
+    run ended ("completed" or "aborted", the reason) and where its record is. Built-in: the live console."""
+
+    def finished(self, output, status: str, reason: str, summary: dict) -> None: ...
+
+
+@runtime_checkable
+class Differentiable(Protocol):
+    """``jacobian(u)``: a setup's dq/du (n_act x n_dof) at u, read after the run for the energy indices in actuator
+    coordinates (thesis 2.110-2.115). Built-ins: every setup (part of :class:`Setup`)."""
+
+    def jacobian(self, u) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Modeled(Protocol):
+    """``model``: the structural model a substructure integrates (its ``M``, ``C``, ``K``, ``ground_mass``,
+    ``iota_matrix``, ``law``), read after the run for the energy error index (thesis 2.117-2.123)."""
+
+    model: object
+
+
+@runtime_checkable
+class ModelLogging(Protocol):
+    """``model_log()``: a substructure's signals at its own rate, {name: array}, embedded in the record after the run
+    (``model_rate``). Built-in: the multi-rate substructure."""
+
+    def model_log(self) -> dict: ...
+
+
+@runtime_checkable
+class SpecimenStiffness(Protocol):
+    """``K``: a virtual plant's specimen stiffness at the setup's DOFs (n_dof x n_dof), the initial stiffness an
+    OpenFresco client asks a ``marths site`` for by default. Built-ins: the virtual and physical LBCBs."""
+
+    K: np.ndarray
+
+
+@runtime_checkable
+class PhysicalFigures(Protocol):
+    """What a physics-based plant knows of the run, read after it (``info.plant``): ``column_peak_z`` (largest |z| of
+    the column's hinges), ``specimen_work``, ``min_supply_pressure`` (MPa), ``valve_saturation`` (sub-steps each drive
+    spent at its limit). Built-in: :class:`~marths.plant.physical.PhysicalLBCB`."""
+
+    column_peak_z: float
+    specimen_work: float
+    min_supply_pressure: float
+    valve_saturation: np.ndarray
+
+
 def plant_monitors(plant) -> dict[str, Monitor]:
     """The extra channels a plant offers (:class:`Monitored`), or none."""
     return dict(plant.monitors()) if isinstance(plant, Monitored) else {}

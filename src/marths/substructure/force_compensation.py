@@ -18,15 +18,18 @@ each optional capability of :mod:`marths.blocks` the inner has (:class:`~marths.
 :class:`~marths.blocks.Kinded`, :class:`~marths.blocks.Stepped`, :class:`~marths.blocks.Driven`,
 :class:`~marths.blocks.MultiRate`, :class:`~marths.blocks.GroundAware`, :class:`~marths.blocks.Starting`,
 :class:`~marths.blocks.Ending`, :class:`~marths.blocks.Closing`), so that ``isinstance(wrapper, P)`` is
-``isinstance(inner, P)``; and the inner's ``model`` and ``model_log`` where it has them (the record's energy index and
-the multi-rate model's own signals).
+``isinstance(inner, P)``; and the inner's ``model`` and ``model_log`` where it has them (:class:`~marths.blocks.Modeled`,
+:class:`~marths.blocks.ModelLogging`: the record's energy index and the multi-rate model's own signals). Around an
+:class:`~marths.blocks.Ending` substructure the wrapper is of a subclass that reads its ending live, so no member is
+there that the inner lacks (also where ``isinstance`` looks members up statically, Python 3.12 and later).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..blocks import Closing, Driven, GroundAware, Kinded, MultiRate, Named, Signals, Starting, Stepped
+from ..blocks import (Closing, Driven, Ending, GroundAware, Kinded, Modeled, ModelLogging, MultiRate, Named, Signals,
+                      Starting, Stepped)
 from ..control.adaptive_mimo import _biquad_chain
 
 
@@ -66,6 +69,16 @@ class ForceCompensated:
             self.start = inner.start
         if isinstance(inner, Closing):
             self.close = inner.close
+        if isinstance(inner, Modeled):
+            self.model = inner.model
+        if isinstance(inner, ModelLogging):
+            self.model_log = inner.model_log
+
+    def __new__(cls, inner, *args, **kwargs):
+        # around a substructure that can end the test itself, the class that reads its ending live
+        if cls is ForceCompensated and isinstance(inner, Ending):
+            cls = _EndingForceCompensated
+        return super().__new__(cls)
 
     # -- the Substructure contract: the inner's declarations and the same arrays (read live)
     @property
@@ -94,30 +107,6 @@ class ForceCompensated:
         """The inner's state, the same array."""
         return self.inner.state
 
-    # -- Ending, as the inner is (its values change during the run: read live; AttributeError when it is not)
-    @property
-    def finished(self) -> bool:
-        return self.inner.finished
-
-    @property
-    def finish_reason(self) -> str:
-        return self.inner.finish_reason
-
-    @property
-    def fault(self) -> str:
-        return self.inner.fault
-
-    # -- what the record reads of the inner where it has them (AttributeError when it does not)
-    @property
-    def model(self):
-        """The inner's structural model (a :class:`~marths.substructure.hybrid.NumericalSubstructure`'s)."""
-        return self.inner.model
-
-    @property
-    def model_log(self):
-        """The inner's ``model_log`` method (a :class:`~marths.substructure.multirate.MultiRateSubstructure`'s)."""
-        return self.inner.model_log
-
     def reset(self) -> None:
         self.inner.reset()
         for block in (self.correction, self.estimator):
@@ -145,6 +134,24 @@ class ForceCompensated:
             self.correction.correct(self.inner.target, y, g, out=g)
         self.force_in[:] = g
         self.inner.step(ag, ag_next, g)
+
+
+
+class _EndingForceCompensated(ForceCompensated):
+    """A :class:`ForceCompensated` around a substructure that can end the test itself (:class:`~marths.blocks.Ending`:
+    a remote client): its ``finished``, ``finish_reason`` and ``fault`` change during the run and are read live."""
+
+    @property
+    def finished(self) -> bool:
+        return self.inner.finished
+
+    @property
+    def finish_reason(self) -> str:
+        return self.inner.finish_reason
+
+    @property
+    def fault(self) -> str:
+        return self.inner.fault
 
 
 def from_config(cfg: dict, inner, setup, dt: float, k_exp=None):

@@ -33,7 +33,8 @@ MEMBERS = {
 CAPABILITIES = {p.__name__: p for p in (B.Named, B.Kinded, B.Stepped, B.MultiRate, B.GroundAware, B.Starting,
                                         B.Ending, B.Closing, B.Preparable, B.HealthReporting, B.Monitored, B.Linear,
                                         B.DesignModeled, B.Reporting, B.Remote, B.Wrapping, B.CountsFkFailures,
-                                        B.Driven, B.Rated, B.DeadlineFaults)}
+                                        B.Driven, B.Rated, B.Differentiable, B.Modeled, B.ModelLogging,
+                                        B.SpecimenStiffness, B.PhysicalFigures, B.DeadlineFaults)}
 
 #: the ground acceleration the checks step a substructure with, in its ground units (mm/s^2: 0.01 g)
 GROUND_ACCEL = 100.0
