@@ -505,7 +505,7 @@ DECLARATIONS = ("dofs", "forces", "ground", "states", "actuators", "sensor_chann
 def declarations(block) -> dict:
     """The dimensions a block declares in each role it plays (substructure, compensator, setup, plant): {name:
     value}, the values as the block holds them (:func:`check_assembly` checks that they are :class:`Signals`)."""
-    out = {}
+    out: dict[str, object] = {}
     if isinstance(block, Substructure):
         out.update(dofs=block.dofs, forces=block.forces, ground=block.ground, states=block.states)
     if isinstance(block, Compensator):
@@ -521,7 +521,7 @@ def declarations(block) -> dict:
 
 def describe(block) -> dict:
     """What the record stores about a block: its class, its kind, its name and every declared dimension."""
-    out = {"class": f"{type(block).__module__}.{type(block).__qualname__}"}
+    out: dict[str, object] = {"class": f"{type(block).__module__}.{type(block).__qualname__}"}
     if isinstance(block, Kinded) and isinstance(block.kind, str):
         out["kind"] = block.kind
     if isinstance(block, Named) and isinstance(block.name, str):

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..blocks import Compensator, Plant, SetupRuntime, Substructure
 from ..config import load_config
 from ..plant.daqmodel import daq_enabled
 from ..records import prepare_components
@@ -26,10 +27,10 @@ class Blocks:
     """The blocks of one test, built from a configuration (or given), not yet run."""
 
     config: dict
-    setup: object
-    plant: object
-    substructure: object
-    compensator: object
+    setup: SetupRuntime              # what check_assembly requires (a built-in setup is a whole Setup)
+    plant: Plant
+    substructure: Substructure
+    compensator: Compensator
     ground_accel: np.ndarray          # (samples, components) in the substructure's units
     record_name: str
     design_info: dict = field(default_factory=dict)

@@ -28,7 +28,7 @@ class Channel:
 
     @property
     def units(self) -> tuple:
-        return self.signals.units
+        return tuple(self.signals.units)     # a tuple once Signals is made (the same object)
 
 
 #: the channels every run records (their columns come from the blocks' declarations)
@@ -109,7 +109,7 @@ class LoopResult:
         """Median and p99 of the loop's step time (us), the real-time factor (simulated time / wall time), and the
         deadline figures (misses, longest run of misses, lateness and compute percentiles)."""
         n = self.samples or self.steps
-        out = {"deadline_misses": int(self.deadline_misses)}
+        out: dict[str, float | int] = {"deadline_misses": int(self.deadline_misses)}
         if n == 0:
             out.update({"step_us_median": float("nan"), "step_us_p99": float("nan"),
                         "realtime_factor": float("nan")})

@@ -90,7 +90,7 @@ class Executive:
     _start: bool = False
     # the run in progress (set by begin)
     dt: float = 1e-3           # the loop's step, s
-    clock: FreeClock | None = None   # the run's clock: FreeClock (free-running) or WallClock (paced)
+    clock: FreeClock = field(default_factory=lambda: FreeClock(1e-3))   # the run's clock (Free or Wall), by begin()
     misses: int = 0            # deadlines missed so far
     _consecutive: int = 0      # deadlines missed in a row (the watchdog's count)
     _ramp_k: int = 0           # samples into a ramp-in, a hold or the settling at rest
@@ -305,7 +305,7 @@ class SignalHandlers:
 
     def __init__(self, executive: Executive):
         self.ex = executive
-        self._old = {}
+        self._old: dict = {}
 
     def __enter__(self):
         import threading
@@ -338,7 +338,7 @@ def realtime_snapshot() -> dict:
     """What :func:`apply_realtime` changes in this process (its CPUs, its scheduling policy and priority), to be
     put back by :func:`restore_realtime` when the run is over (a Python session that ran a real-time test is left
     as it was)."""
-    snap = {}
+    snap: dict[str, object] = {}
     try:
         snap["cpus"] = set(os.sched_getaffinity(0))
     except (OSError, AttributeError):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -194,7 +195,7 @@ def run_calibration(preset: str = "small_lbcb", errors: GeometricErrors = Geomet
 
     cmd_before, meas_before = errs(first)
     cmd_after, meas_after = errs(second)
-    summary = {
+    summary: dict[str, Any] = {
         "command_error": error_summary(cmd_after),
         "measurement_error": error_summary(meas_after),
         "before": {"command_error": error_summary(cmd_before), "measurement_error": error_summary(meas_before)},

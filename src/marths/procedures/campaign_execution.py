@@ -45,6 +45,7 @@ def _execute_run(t: dict) -> dict:
     from .hybrid_test import run
 
     res = run(t["config"], write=True)
+    assert res.blocks is not None   # run() returns the blocks it ran
     s = res.summary
     data = res.test_data
     dofs = list(res.blocks.setup.dofs.names)
@@ -76,18 +77,18 @@ def _execute_benchmark(t: dict) -> dict:
                   seed=int(a["seed"]), duration=a["duration"], output_dir=t["dir"], name=t["stem"], write=True,
                   figures=False, overwrite=True)
     if kind == "vrths":
-        from ..benchmark import vrths as bm
+        from ..benchmark import vrths
 
-        plant = bm.Plant(**{k: v for k, v in t["plant"].items() if k in VRTHS_PARAMS})
-        r = bm.run_one(int(a.get("case", 1)), plant=plant, **common)
+        vplant = vrths.Plant(**{k: v for k, v in t["plant"].items() if k in VRTHS_PARAMS})
+        r = vrths.run_one(int(a.get("case", 1)), plant=vplant, **common)
         crit = {j: float(v) for j, v in r["criteria"].items()}
     else:
-        from ..benchmark import multiaxial as bm
+        from ..benchmark import multiaxial
 
-        plant = bm.perturbed_plants(1, t["plant"]["seed"])[0] if "seed" in t["plant"] else None
-        r = bm.run_one(plant=plant, **common)
+        mplant = multiaxial.perturbed_plants(1, t["plant"]["seed"])[0] if "seed" in t["plant"] else None
+        r = multiaxial.run_one(plant=mplant, **common)
         crit = {f"{j}_{ch}": float(v) for j, vals in r["criteria"].items()
-                for ch, v in zip(bm.CHANNELS[j], vals)}
+                for ch, v in zip(multiaxial.CHANNELS[j], vals)}
     data = r["result"].test_data
     peak = float(np.max(np.abs(data["measured"][:, 0]))) if len(data["measured"]) else float("nan")
     out = {**crit, "peak_measured": peak, "output": str(r["output"]) if r["output"] else None,
@@ -104,7 +105,7 @@ def _say(quiet: bool, text: str) -> None:
 
 
 def _start_client(workers: int | None, scheduler: str | None, processes: bool, quiet: bool, timeout: float,
-                  dashboard: bool = True):
+                  dashboard: bool | None = True):
     import logging
 
     from distributed import Client, LocalCluster

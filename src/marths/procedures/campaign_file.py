@@ -9,6 +9,7 @@ import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from ..errors import ConfigError
 
@@ -150,19 +151,25 @@ def _run_base(cfg_path, fixed: dict, path: Path | None, where: str) -> tuple[dic
 
 def _benchmark_base(kind: str, opts: dict, where: str) -> dict:
     if kind == "vrths":
-        from ..benchmark import vrths as bm
+        from ..benchmark import vrths
+
+        scale = vrths.SCALE
     else:
-        from ..benchmark import multiaxial as bm
-    base = {"record": "elcentro", "scale": bm.SCALE, "duration": None, "noise": True,
-            "compensator": "sample" if kind == "vrths" else "ff"}
+        from ..benchmark import multiaxial
+
+        scale = multiaxial.SCALE
+    base: dict[str, Any] = {"record": "elcentro", "scale": scale, "duration": None, "noise": True,
+                            "compensator": "sample" if kind == "vrths" else "ff"}
     if kind == "vrths":
         base["case"] = 1
     elif "case" in opts:
         raise ConfigError(f"{where}benchmark.case applies to the vrths benchmark only")
     base.update(opts)
     if kind == "vrths":
+        from ..benchmark.vrths import case_matrices
+
         try:
-            bm.case_matrices(base["case"])
+            case_matrices(base["case"])
         except ConfigError as exc:
             raise ConfigError(f"{where}benchmark.case: {exc}") from None
     _benchmark_compensation(kind, base["compensator"], where)

@@ -78,7 +78,7 @@ def plan(c: Campaign) -> list[RunSpec]:
     """Every run of the campaign, in index order: each Monte-Carlo sample, then every grid combination."""
     keys = list(c.grid)
     combos = list(itertools.product(*(c.grid[k] for k in keys))) if keys else [()]
-    runs = []
+    runs: list[RunSpec] = []
     base_fp = fingerprint(c)
     for j in range(c.samples):
         drawn = {}
@@ -99,10 +99,10 @@ def plan(c: Campaign) -> list[RunSpec]:
                 seed = derived_seed(c.seed, 2, j)
             else:
                 seed = None
-            spec = RunSpec(i, j, params, seed)
-            spec.id = hashlib.sha256(json.dumps([base_fp, params, seed], sort_keys=True,
-                                                default=str).encode()).hexdigest()[:16]
-            runs.append(spec)
+            run = RunSpec(i, j, params, seed)
+            run.id = hashlib.sha256(json.dumps([base_fp, params, seed], sort_keys=True,
+                                               default=str).encode()).hexdigest()[:16]
+            runs.append(run)
     return runs
 
 
@@ -152,7 +152,7 @@ def task(c: Campaign, r: RunSpec, runs_dir: Path) -> dict:
         out["config"] = _absolute_paths(cfg)
     else:
         args = {k: v for k, v in c.base.items()}
-        plant = {}
+        plant: dict[str, int | float] = {}   # the seed of a drawn plant, or its parameters
         for key, v in r.params.items():
             if key in _BENCH_AXES:
                 args[_BENCH_AXES[key]] = v

@@ -79,7 +79,7 @@ def finished_runs(runs: list[RunSpec], runs_dir: Path) -> dict[int, dict]:
     return done
 
 
-def write_table(c: Campaign, runs: list[RunSpec], rows: list[dict], folder: Path):
+def write_table(c: Campaign, runs: list[RunSpec], rows: list[dict | None], folder: Path):
     """Build the results table (:func:`build_table`) and write it atomically as the folder's ``results.parquet``;
     returns (the table, its path)."""
     table = build_table(c, runs, rows, folder)
@@ -100,9 +100,10 @@ def indices(c: Campaign, table) -> list[str]:
     return [k for k in table.columns if k not in skip and k not in params]
 
 
-def build_table(c: Campaign, runs: list[RunSpec], rows: list[dict], folder: Path):
+def build_table(c: Campaign, runs: list[RunSpec], rows: list[dict | None], folder: Path):
     """One row per run: index, id, sample, noise seed, every parameter, compensator, scale, status, reason, stable,
-    the indices, the record (relative to the campaign's folder) and the run's wall time."""
+    the indices, the record (relative to the campaign's folder) and the run's wall time (a run whose row is None is
+    ``pending``)."""
     import pandas as pd
 
     recs = []

@@ -10,12 +10,14 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .._version import __version__
 from ..assembly.build import Blocks, build, make_plant  # noqa: F401  (marths.procedures.hybrid_test.build)
-from ..blocks import CountsFkFailures, DeadlineFaults, Driven, Kinded, Linear, Reporting, describe
+from ..blocks import (CountsFkFailures, DeadlineFaults, Differentiable, Driven, Kinded, Linear, LiveFinishing,
+                      Modeled, ModelLogging, PhysicalFigures, Reporting, describe)
 from ..config import load_config
 from ..errors import ConfigError
 from ..loop import HybridLoop
@@ -84,7 +86,7 @@ def describe_test(cfg: dict, blocks: "Blocks", mode: str) -> str:
 
 def _embedded(cfg: dict, compensator) -> dict:
     """What the record embeds besides the channels: the compensator's LTI description, the controller file."""
-    out = {}
+    out: dict[str, dict[str, Any]] = {}   # group -> {"arrays": {name: array}, "attrs": {name: value}}
     if isinstance(compensator, Linear):
         try:
             sys = compensator.lti()
@@ -123,11 +125,13 @@ def _with_controller(cfg: dict, out: dict) -> dict:
 
 def _plant_info(plant, report: dict | None = None) -> dict:
     """What a physics-based plant knows about the run beyond the recorded channels."""
-    out = {"model": type(plant).__name__}
-    for name in ("column_peak_z", "specimen_work", "min_supply_pressure", "valve_saturation"):
-        v = getattr(plant, name, None)
-        if v is not None:
-            out[name] = np.asarray(v).tolist()
+    out: dict[str, Any] = {"model": type(plant).__name__}
+    if isinstance(plant, PhysicalFigures):
+        for name, v in (("column_peak_z", plant.column_peak_z), ("specimen_work", plant.specimen_work),
+                        ("min_supply_pressure", plant.min_supply_pressure),
+                        ("valve_saturation", plant.valve_saturation)):
+            if v is not None:
+                out[name] = np.asarray(v).tolist()
     if report:
         out["report"] = report
     return out
@@ -227,9 +231,8 @@ def run(config=None, overrides: dict | None = None, progress=None, write: bool =
         output, figures = _write_record(blocks, res, stream, path, stem, mode, metrics, info, active)
     summary = _summary(blocks, res, mode, metrics, active, timing, output, setup_info, assessment, energy, report)
     design_info = {k: v for k, v in blocks.design_info.items() if not isinstance(v, np.ndarray)}
-    finished = getattr(live, "finished", None)
-    if callable(finished):    # the live view says how the run ended and where its record is
-        finished(output, "aborted" if res.aborted else "completed", res.abort_reason, summary)
+    if isinstance(live, LiveFinishing):    # the live view says how the run ended and where its record is
+        live.finished(output, "aborted" if res.aborted else "completed", res.abort_reason, summary)
     return RunResult(summary, metrics, data, output, figures, res.aborted, res.abort_reason, cfg, design_info,
                      res.channels, blocks)
 
@@ -252,8 +255,8 @@ def _describe_run(blocks: Blocks) -> tuple[dict, str, str, dict]:
     file stem, the record's ``info``: record, design, version, setup and every block's description)."""
     cfg = blocks.config
     setup = blocks.setup
-    setup_info = {"kind": setup.kind if isinstance(setup, Kinded) else type(setup).__name__,
-                  "dofs": list(setup.dofs.names)}
+    setup_info: dict[str, Any] = {"kind": setup.kind if isinstance(setup, Kinded) else type(setup).__name__,
+                                 "dofs": list(setup.dofs.names)}
     block_info = {role: describe(b) for role, b in (("setup", blocks.setup), ("plant", blocks.plant),
                                                     ("substructure", blocks.substructure),
                                                     ("compensator", blocks.compensator))}
@@ -317,9 +320,8 @@ def _write_record(blocks: Blocks, res, stream, path, stem, mode, metrics, info, 
     data, dofs = res.data, blocks.setup.dofs
     out_dir = Path(cfg["output"]["dir"])
     groups = _embedded(cfg, blocks.compensator)
-    log = getattr(blocks.substructure, "model_log", None)
-    if callable(log):   # a multi-rate model's own signals, at its rate
-        groups["model_rate"] = {"arrays": log(), "attrs": {
+    if isinstance(blocks.substructure, ModelLogging):   # a multi-rate model's own signals, at its rate
+        groups["model_rate"] = {"arrays": blocks.substructure.model_log(), "attrs": {
             "description": "the numerical model's signals at the model rate (multi-rate, thesis 2.2)",
             "rate_divisor": int(cfg["structure"]["rate_divisor"]),
             "model_dt": float(cfg["structure"]["rate_divisor"] * dt)}}
@@ -389,7 +391,7 @@ def _assessment(data, running, dofs, active, dt) -> dict:
         return {}
 
 
-def _energy(data, running, blocks) -> dict:
+def _energy(data, running, blocks: Blocks) -> dict:
     """The hybrid simulation error monitor (thesis 2.110-2.115) of the run, in actuator coordinates: the energy the
     tracking errors put into (negative) or took from (positive) the test, E^error = int t^T d(q^target - q^meas),
     with t the load cells, q^meas the actuator strokes and q^target the targets mapped by the setup's Jacobian at
@@ -399,13 +401,12 @@ def _energy(data, running, blocks) -> dict:
     if running.sum() < 8 or any(k not in data for k in need):
         return {}
     setup = blocks.setup
-    jac = getattr(setup, "jacobian", None)
     t = np.asarray(data["load_cell"])[running]
     qm = np.asarray(data["actuator_stroke"])[running]
-    if not callable(jac) or t.shape != qm.shape:
+    if not isinstance(setup, Differentiable) or t.shape != qm.shape:
         return {}
     try:
-        J = np.asarray(jac(np.zeros(len(setup.dofs))), float)
+        J = np.asarray(setup.jacobian(np.zeros(len(setup.dofs))), dtype=np.float64)
     except Exception:   # a setup whose Jacobian cannot be formed at home: no energy index
         return {}
     u_t = np.asarray(data["target"])[running]
@@ -420,7 +421,7 @@ def _energy(data, running, blocks) -> dict:
                           "< 0: the errors put energy in), input energy of the ground motion into the model, their "
                           "ratio; EEI (2.117-2.123): the unbalanced energy of the whole substructured model, "
                           "normalized by the same input energy, with its components E_I, E_K, E_D, E_S, E_E at the end of the record"}
-    model = getattr(blocks.substructure, "model", None)
+    model = blocks.substructure.model if isinstance(blocks.substructure, Modeled) else None
     M = getattr(model, "ground_mass", None)
     iota = getattr(model, "iota_matrix", None)
     if M is None or iota is None:

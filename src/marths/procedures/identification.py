@@ -29,14 +29,17 @@ import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..blocks import Plant
 from ..control import design
 from ..control.compensators import NoCompensation, controller_compensator
 from ..errors import ConfigError, InterlockError
-from ..loop import HybridLoop
+from ..loop import HybridLoop, LoopResult
 from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
+from ..platform.geometry import Platform
 from ..report.sysid import plot_conditioning, plot_tracking, sysid_figures
 from ..store.common import jsonable
 from ..store.sysid import write_sysid
@@ -223,11 +226,11 @@ class _RandomTest:
     platform's capacities, the loop's result and the first Welch segment length."""
 
     cfg: dict
-    platform: object
-    rig: object
+    platform: Platform
+    rig: Plant
     spec: exc.ExcitationSpec
     capacity: dict
-    res: object
+    res: LoopResult
     nperseg0: int
 
 
@@ -298,7 +301,7 @@ def _truth(rig, platform, dt, cfg, plant_factory, fits, est, model, significance
     return truth, truth_errors(truth, rig.actuator_models, fits, est, model, significance)
 
 
-def _settled_records(d, k0, capacity):
+def _settled_records(d: dict, k0: int, capacity: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The records from sample ``k0`` on: Cartesian command and measurement, actuator command and stroke (and the
     load cells' peaks into ``capacity``)."""
     u, y = d["command"][k0:], d["measured"][k0:]
@@ -426,10 +429,11 @@ def physical_plant_study(output_dir, duration: float = DEFAULT_DURATION, seed: i
     band = rod.cartesian.band(*rod.report["band_hz"])
     fb = rod.f_hz[band]
     cond_ident = spectra.condition_number(spectra.scale_frf(ident_model.freqresp(fb)))
-    res = {"duration_s": float(duration), "seed": int(seed),
-           "identified_plant": {"condition_number_max": float(np.max(cond_ident))},
-           "bare": _study_identification(bare, band), "rod": _study_identification(rod, band),
-           "fit": _study_fit(rod), "design": {k: d.report[k] for k in _STUDY_DESIGN_KEYS}, "chapter7": []}
+    res: dict[str, Any] = {"duration_s": float(duration), "seed": int(seed),
+                           "identified_plant": {"condition_number_max": float(np.max(cond_ident))},
+                           "bare": _study_identification(bare, band), "rod": _study_identification(rod, band),
+                           "fit": _study_fit(rod), "design": {k: d.report[k] for k in _STUDY_DESIGN_KEYS},
+                           "chapter7": []}
     res["chapter7"], traces = _study_chapter7(d.output, records, specimens, seed)
     if figures:
         res["figures"] = [str(p) for p in rod.figures + d.figures]

@@ -22,6 +22,9 @@ from ..lti import StateSpace, embed, zoh
 from ..platform.geometry import CARTESIAN_DOFS as DOF_NAMES
 from ..sysid import fitting, realization, spectra
 
+#: a continuous realization (A, B, C, D)
+Realization = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
 
 @dataclass
 class WelchEstimates:
@@ -82,14 +85,14 @@ class ReducedModel:
     singular value of the difference of the full and the reduced model up to Nyquist (mm and deg), ``model_err``
     the per-entry errors of ``model`` against the data."""
 
-    full: tuple
+    full: Realization
     bt: realization.BalancedTruncation
     model: StateSpace
     err_hinf: float
     model_err: dict
 
 
-def scaled_realization(mimo: fitting.MimoFit):
+def scaled_realization(mimo: fitting.MimoFit) -> tuple[Realization, Realization]:
     """Continuous realization of the fit in mm/rad and its copy in mm/deg (for balancing)."""
     A, B, C, D = realization.pole_residue_realization(mimo.poles, mimo.residues)
     sc = spectra.rotation_scale(mimo.dofs)
@@ -134,7 +137,8 @@ def reduced_model(fits: ModelFits, est: WelchEstimates, order, dt, significance)
     Gf = realization.continuous_freqresp(*full_s, f_chk)
     Gr = realization.continuous_freqresp(bt.A, bt.B, bt.C, bt.D, f_chk)
     err_hinf = float(np.max(np.linalg.svd(Gf - Gr, compute_uv=False)[:, 0]))
-    model = embed(StateSpace(*zoh(Ar, Br, Cr, Dr, dt), dt), keep)
+    Ad, Bd, Cd, Dd = zoh(Ar, Br, Cr, Dr, dt)
+    model = embed(StateSpace(Ad, Bd, Cd, Dd, dt), keep)
     model_err = fitting.entry_errors(spectra.truncate(model.freqresp(est.f[band]), keep), fits.Hk[band],
                                      significance, keep)
     return ReducedModel(full, bt, model, err_hinf, model_err)

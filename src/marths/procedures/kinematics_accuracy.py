@@ -29,6 +29,7 @@ the two loop modes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +121,8 @@ def _fit_to_platform(t, U, fraction, platform, stroke_margin):
 
 
 def random_trajectory(duration_s: float = 30.0, dt: float = 0.001, seed: int = 0, fraction: float = 0.5, *,
-                      band_hz=(0.1, 5.0), n_sines: int = 24, platform=None, stroke_margin: float = 0.95):
+                      band_hz=(0.1, 5.0), n_sines: int = 24, platform=None,
+                      stroke_margin: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
     """Smooth band-limited random 6-DOF motion: per DOF a sum of ``n_sines`` sines with log-uniform random
     frequencies in ``band_hz``, random phases and amplitudes ~ 1/f (a flat velocity spectrum), tapered by 2 s
     half-cosine ramps so that it starts and ends at home at rest.
@@ -144,7 +146,8 @@ def random_trajectory(duration_s: float = 30.0, dt: float = 0.001, seed: int = 0
 
 
 def earthquake_like_trajectory(duration_s: float = 30.0, dt: float = 0.001, seed: int = 0, fraction: float = 0.5,
-                               *, f_hz: float = 2.0, zeta: float = 0.05, platform=None, stroke_margin: float = 0.95):
+                               *, f_hz: float = 2.0, zeta: float = 0.05, platform=None,
+                               stroke_margin: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
     """A 6-DOF motion like the response of a structure to a ground motion: per DOF, seeded white noise times a
     Jennings-type envelope (rising as (t/t1)^2 to t1 = 10 % of the duration, strong until t2 = 35 %, then decaying
     exponentially to 5 % at the end) drives a lightly damped oscillator (``zeta``) tuned near ``f_hz`` (each DOF at
@@ -321,7 +324,9 @@ def exact_fkt_check(platform, U: np.ndarray, joints: str = "sensors", warm_start
 
 # --- the study -----------------------------------------------------------------------------------------------------
 
-TRAJECTORIES = {"random": random_trajectory, "earthquake": earthquake_like_trajectory}
+#: the test motions by name: (duration_s, dt, seed, fraction, platform=...) -> (t (n,) s, U (n, 6) mm and rad)
+TRAJECTORIES: dict[str, Callable[..., tuple[np.ndarray, np.ndarray]]] = {
+    "random": random_trajectory, "earthquake": earthquake_like_trajectory}
 
 
 def accuracy_study(duration_s: float = 30.0, dt: float = 0.001, seed: int = 0, fraction: float = 0.5,

@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -396,7 +397,8 @@ def physical_hybrid_run(record: str = "elcentro_1940_ns", scale: float = 0.1, sp
     from ..metrics import tracking_summary
     from .hybrid_test import build
 
-    ov = {"record": {"name": record, "scale": scale}, "compensation": {"mode": mode}, "loop": {"seed": seed}}
+    ov: dict[str, dict[str, Any]] = {"record": {"name": record, "scale": scale}, "compensation": {"mode": mode},
+                                     "loop": {"seed": seed}}
     if duration is not None:
         ov["record"]["duration"] = duration
     for sec, keys in (overrides or {}).items():

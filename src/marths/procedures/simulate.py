@@ -83,7 +83,7 @@ def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, recor
         integ.step_ground(ag[k], f, ag[k + 1] if k + 1 < n else ag[k])
         step_ns[k] = clock() - t0
         u = integ.u
-        if record:
+        if U is not None and V is not None:   # record
             U[k + 1] = u
             V[k + 1] = integ.v
         np.maximum(peak_u, np.abs(u), out=peak_u)

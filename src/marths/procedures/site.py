@@ -29,10 +29,11 @@ import socket
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from ..blocks import Signals
+from ..blocks import Signals, SpecimenStiffness
 from ..config import load_config
 from ..errors import ConfigError
 from ..net import openfresco as of
@@ -96,8 +97,10 @@ class RemoteSubstructure:
     def __init__(self, conn: of.SiteConnection, dofs: Signals, forces: Signals, site_dofs, A: np.ndarray,
                  K: np.ndarray, dt: float, *, mode: str = "step", ramp_steps: int = 64, hold_steps: int = 32,
                  length_scale: float = 1.0, force_scale: float = 1.0):
+        if conn.sizes is None:
+            raise of.ProtocolError("the client's sizes message has not been read (SiteConnection.read_sizes)")
         self.conn = conn
-        self.sizes = conn.sizes
+        self.sizes: of.Sizes = conn.sizes
         self.dofs, self.forces = dofs, forces
         self.ground = Signals(("ag_x",), "mm/s^2")
         self.states = Signals(("client_time", "trials"), "")
@@ -123,8 +126,8 @@ class RemoteSubstructure:
         self._ramp = 0
         self._hold = 0
         self._f = np.zeros(len(dofs))
-        self._y = None
-        self._trial = {}
+        self._y: np.ndarray | None = None
+        self._trial: dict[str, np.ndarray] = {}
         self._t = 0.0
 
     def bind_measured(self, y: np.ndarray) -> None:
@@ -284,9 +287,9 @@ def _site_stiffness(cfg_K, plant, idx, names) -> np.ndarray:
             raise ConfigError(f"site.stiffness is {K.shape[0]} x {K.shape[1]}; the site has {n} DOFs "
                               f"({', '.join(names)}): it must be {n} x {n}")
         return K
-    K = getattr(plant, "K", None)
-    if K is not None:
-        K = np.asarray(K, dtype=float)
+    plant_K = plant.K if isinstance(plant, SpecimenStiffness) else None
+    if plant_K is not None:
+        K = np.asarray(plant_K, dtype=float)
         if K.ndim == 2 and K.shape[0] == K.shape[1] and K.shape[0] > int(np.max(idx)):
             return K[np.ix_(idx, idx)]
     raise ConfigError("site.stiffness must be given: the plant does not say its specimen's stiffness (the client "
@@ -350,7 +353,7 @@ def serve(config=None, overrides: dict | None = None, *, write: bool = True, on_
         conn, addr = accept_client(srv, sc["wait_s"], sc["client_timeout_s"], stats)
     finally:
         srv.close()
-    made = {}
+    made: dict[str, Any] = {}   # what the substructure's factory built: remote, dofs, A, K
 
     def client(ctx):
         setup, plant = ctx.setup, ctx.plant
