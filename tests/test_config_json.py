@@ -25,9 +25,10 @@ def test_every_registered_block_is_listed_with_its_keys():
         assert set(d["blocks"][section]) == set(registry.names(kind)), kind
         for name, block in d["blocks"][section].items():
             entry = registry.get(kind, name)
-            assert set(block["keys"]) == set(entry.keys), (kind, name)
+            # its sub-table's keys: the block's registered option keys and the section's keys it reads
+            assert set(block["keys"]) >= set(entry.keys), (kind, name)
             for key in block["keys"].values():
-                assert set(key) == FIELDS
+                assert set(key) - {"stored"} == FIELDS
 
 
 def test_every_default_is_accepted_by_its_own_key():

@@ -3,6 +3,11 @@
 A configuration is a dict of sections, each a dict of keys. :data:`SCHEMA` lists every key with its type, default,
 allowed range and meaning (``marths config`` prints it). Unknown sections or keys, wrong types and out-of-range values
 raise :class:`~marths.errors.ConfigError` with a one-line message that names the key and the allowed range.
+
+In memory a section is one flat table (``cfg["structure"]["f_n_hz"]``); in a file the keys a block reads are written in
+the block's sub-table (``[structure.sdof] f_n_hz``), and the flat spelling of earlier versions loads with one note per
+file: :mod:`marths.config_dialect` declares which keys each block reads and writes the new form
+(``marths config --upgrade``).
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from . import config_dialect as dialect
 from . import keys as _keys
 from . import registry
 from .assembly.builtins import ensure_registered
@@ -387,10 +393,12 @@ def options(cfg: dict, section: str, name: str) -> dict:
 
 
 def merge(cfg: dict, updates: dict, where: str = "") -> dict:
-    """Validate ``updates`` (sections of keys) and write them into ``cfg``."""
+    """Validate ``updates`` (sections of keys, in either dialect: :mod:`marths.config_dialect`) and write them into
+    ``cfg``."""
     _ensure_sections()
     if not isinstance(updates, dict):
         raise ConfigError(f"{where}configuration must be a table of sections")
+    land = dialect.Landing(cfg, SCHEMA, where)
     for sec, keys in updates.items():
         if sec == "faults":
             cfg["faults"] = _faults(keys, where)
@@ -400,17 +408,24 @@ def merge(cfg: dict, updates: dict, where: str = "") -> dict:
         if not isinstance(keys, dict):
             raise ConfigError(f"{where}[{sec}] must be a table of keys")
         for name, value in keys.items():
-            if name not in SCHEMA[sec]:
-                table = _option_table(sec, name, value, where)
-                if table is not None:
-                    cfg[sec][name] = table
-                    continue
-                extra = ""
-                if sec in BLOCK_SECTIONS:
-                    extra = f"; option tables: {', '.join(registry.names(BLOCK_SECTIONS[sec]))}"
-                raise ConfigError(f"{where}unknown key '{sec}.{name}' (allowed in [{sec}]: {', '.join(SCHEMA[sec])}"
-                                  f"{extra})")
-            cfg[sec][name] = _check(sec, name, value, where)
+            if isinstance(value, dict) and land.sub_table(sec, name, value, BLOCK_SECTIONS.get(sec)):
+                continue        # [structure.matrices]: the block, not the key structure.matrices (a file name)
+            if name in SCHEMA[sec]:
+                value = _check(sec, name, value, where)
+                if dialect.moved(sec, name):
+                    land.put(sec, name, value, f"{sec}.{name}")
+                cfg[sec][name] = value
+                continue
+            table = _option_table(sec, name, value, where)
+            if table is not None:
+                cfg[sec][name] = table
+                continue
+            subs = list(registry.names(BLOCK_SECTIONS[sec])) if sec in BLOCK_SECTIONS else []
+            subs += [b for b in dialect.blocks(sec) if b not in subs]
+            extra = f"; sub-tables: {', '.join(subs)}" if subs else ""
+            own = [k for k in SCHEMA[sec] if not dialect.moved(sec, k)]
+            raise ConfigError(f"{where}unknown key '{sec}.{name}' (allowed in [{sec}]: {', '.join(own) or 'none'}"
+                              f"{extra})")
     return cfg
 
 
@@ -441,6 +456,9 @@ def load_config(source: str | Path | dict | None = None, overrides: dict | None 
             merge(cfg, data, where)
         finally:
             _keys.set_base_dir(None)
+        note = dialect.old_spelling_note(path, data, cfg)
+        if note:
+            NOTES.append(note)
     elif isinstance(source, dict):
         merge(cfg, copy.deepcopy(source))
     elif source is not None:
@@ -471,23 +489,23 @@ def _key_lines(keys: dict) -> list[str]:
 
 
 def describe() -> str:
-    """Every key with its default, range and meaning, as TOML comments, and every registered block with the keys of
-    its option table (``marths config``)."""
+    """Every key with its default, range and meaning, as TOML comments: each section's own keys, then every block's
+    sub-table ``[section.<name>]`` with its keys (:mod:`marths.config_dialect`), then the registered blocks
+    (``marths config``)."""
     _ensure_sections()
-    lines = ["# marths run configuration: every key, its default and allowed range", ""]
+    lines = ["# marths run configuration: every key, its default and allowed range; a block's keys in its sub-table "
+             "[section.<name>]", ""]
     for sec, keys in SCHEMA.items():
+        own = {k: key for k, key in keys.items() if not dialect.moved(sec, k)}
+        if not own:
+            lines += [dialect.moved_section_line(sec), ""]
+            continue
         lines.append(f"[{sec}]")
-        lines += _key_lines(keys)
+        lines += _key_lines(own)
         lines.append("")
-    for kind in ("setup", "plant", "compensator", "substructure"):
-        sec = registry.SELECTORS[kind][0]
-        for e in registry.entries(kind):
-            if e.keys:
-                lines.append(f"[{sec}.{e.name}]          # options of {kind} '{e.name}'")
-                lines += _key_lines(e.keys)
-                lines.append("")
+    lines += dialect.describe_blocks(SCHEMA, _key_lines)
     lines.append("# registered blocks (built-in and plug-in): the name selects the block, [section.<name>] holds its "
-                 "options")
+                 "keys")
     for kind in registry.KINDS:
         sec, key = registry.SELECTORS[kind]
         lines.append(f"#   {kind} ({sec}.{key}):")
@@ -537,14 +555,22 @@ def key_data(key: Key) -> dict:
 
 def describe_data() -> dict:
     """What ``marths config`` prints, as data (``marths config --json``): ``blocks`` -> the TOML section that
-    selects the block (setup, plant, compensation, structure, integrator) -> each registered name -> its ``keys``
-    (type, default, unit, range, help), ``doc`` and ``origin``; ``sections`` -> every section's own keys."""
+    selects the block (setup, plant, compensation, structure, integrator; specimen) -> each name -> its ``keys``
+    (everything its sub-table ``[<section>.<name>]`` takes: the registered block's option keys and the section's keys
+    it reads, those with ``stored``, where they are kept in memory; each with type, default, unit, range, choices,
+    optional, help), ``doc`` and ``origin``; ``sections`` -> every section's keys as kept in memory (the flat
+    spelling, moved keys included)."""
     _ensure_sections()
     blocks: dict = {}
     for kind in registry.KINDS:
-        sec = registry.SELECTORS[kind][0] if kind != "integrator" else "integrator"
-        blocks[sec] = {e.name: {"keys": {k: key_data(v) for k, v in e.keys.items()},
-                                "doc": e.doc.splitlines()[0] if e.doc else "", "origin": e.origin}
-                       for e in registry.entries(kind)}
+        sec = registry.SELECTORS[kind][0]
+        blocks["integrator" if kind == "integrator" else sec] = {
+            e.name: {"keys": {**{k: key_data(v) for k, v in e.keys.items()},
+                              **dialect.block_data(SCHEMA, sec, e.name, key_data)},
+                     "doc": e.doc.splitlines()[0] if e.doc else "", "origin": e.origin}
+            for e in registry.entries(kind)}
+    blocks["specimen"] = {name: {"keys": dialect.block_data(SCHEMA, "specimen", name, key_data),
+                                 "doc": f"the {name} specimen of the virtual LBCB", "origin": "built-in"}
+                          for name in dialect.blocks("specimen")}
     sections = {sec: {"keys": {k: key_data(v) for k, v in keys.items()}} for sec, keys in SCHEMA.items()}
     return {"blocks": blocks, "sections": sections, "plugin_errors": list(registry.PLUGIN_ERRORS)}

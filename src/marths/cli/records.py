@@ -94,12 +94,87 @@ def cmd_report(args) -> int:
 
 
 def cmd_config(args) -> int:
+    """Every key of a configuration file; ``--upgrade OLD.toml``: that file in the dialect of today."""
     from ..config import describe, describe_data
 
+    if args.upgrade:
+        return _upgrade(args)
+    if args.output:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"--output {args.output} names the file --upgrade writes: give --upgrade OLD.toml")
     if args.json:
         _emit("config", describe_data())
         return 0
     print(describe())
+    return 0
+
+
+def _upgrade_path(old: Path, output: str | None) -> Path:
+    """Where ``--upgrade`` writes: ``--output`` (a file ending in .toml, else a folder), by default beside the old
+    file, as ``<stem>_upgraded.toml``; never an existing file (the next free numbered name)."""
+    from ..store.naming import free_path
+
+    name = f"{old.stem}_upgraded.toml"
+    if output:
+        path = Path(output) if output.lower().endswith(".toml") else Path(output) / name
+    else:
+        path = old.with_name(name)
+    return free_path(path)
+
+
+def _same_files(obj):
+    """``obj`` with every string that names an existing file or folder made absolute (compares two configurations
+    read from different folders)."""
+    import os
+
+    if isinstance(obj, dict):
+        return {k: _same_files(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_same_files(v) for v in obj]
+    if isinstance(obj, str) and obj and os.path.exists(obj):
+        return os.path.realpath(obj)
+    return obj
+
+
+def _upgrade(args) -> int:
+    """``marths config --upgrade OLD.toml [--output NEW.toml]``: OLD in the dialect of today (every block's keys in
+    its sub-table; marths.config_dialect), written as a new file that loads to the same configuration."""
+    from .. import config_dialect as dialect
+    from .._version import __version__
+    from ..config import NOTES, SCHEMA, load_config, read_toml
+    from ..errors import ConfigError
+
+    old = Path(args.upgrade)
+    n_notes = len(NOTES)
+    cfg = load_config(old)                         # a file that does not load: one line, exit 1
+    data = read_toml(old, "config", f"config '{old}': ")
+    new = dialect.upgrade_data(data, cfg)
+    out = _upgrade_path(old, args.output)
+    relocated = dialect.relocate_paths(new, SCHEMA, old.parent, out.parent)
+    text = None if relocated else dialect.upgrade_text(old.read_text(), new)
+    kept = text is not None
+    if text is None:
+        text = dialect.dump_toml(new, f"# {old.name} in the configuration dialect of marths {__version__} (marths "
+                                 "config --upgrade; its comments are not kept)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "x", encoding="utf-8") as f:   # never over an existing file
+        f.write(text)
+    try:
+        same = _same_files(load_config(out)) == _same_files(cfg)
+    except ConfigError:
+        same = False
+    del NOTES[n_notes:]
+    if not same:
+        out.unlink()
+        raise ConfigError(f"config '{old}': the upgraded form did not load to the same configuration (nothing "
+                          "written); please report it")
+    changed = new != data
+    if args.json:
+        _emit("config", {"upgraded": str(old), "changed": changed, "comments_kept": kept}, output=out, files=[out])
+        return 0
+    what = "in the new form" if changed else "already in the new form; copied"
+    print(f"  {old} {what}: {out}" + ("" if kept else " (its comments are not kept)"))
     return 0
 
 
@@ -160,11 +235,19 @@ def add_report_command(sub) -> None:
 
 def add_config_command(sub) -> None:
     """``marths config``: every configuration key."""
-    c = sub.add_parser("config", help="every configuration key with its default and allowed range",
-                       description="Print every configuration key with its default, unit and allowed range, and "
-                       "every registered setup, plant, substructure, compensator and integrator with its options.")
+    c = sub.add_parser("config", help="every configuration key with its default and allowed range; --upgrade: a file "
+                       "in the dialect of today", description="Print every configuration key with its default, unit "
+                       "and allowed range, and every registered setup, plant, substructure, compensator and integrator "
+                       "with the keys of its sub-table [section.<name>]; or (--upgrade OLD.toml) write a file in "
+                       "the flat dialect in the new one (docs/cli.md).")
     c.add_argument("--json", action="store_true",
                    help="print one JSON object on stdout (docs/cli.md): 'blocks' ({section: {name: {keys}}}, every "
                    "registered block with its declared keys: type, default, unit, range, choices, help) and "
-                   "'sections' (the keys of every section)")
+                   "'sections' (the keys of every section); with --upgrade: the file written")
+    c.add_argument("--upgrade", metavar="OLD.toml", help="write OLD.toml in the dialect of today (every block's keys "
+                   "in its sub-table [section.<name>]) as a new file that loads to the same configuration, its "
+                   "comments kept where it can (default OLD_upgraded.toml beside it; never over an existing file)")
+    c.add_argument("--output", metavar="NEW.toml", help="with --upgrade: the file to write (a folder: "
+                   "OLD_upgraded.toml in it); an existing file is never replaced (the next free numbered name)")
+    c.add_argument("--quiet", "-q", action="store_true", help="no messages on stderr")
     c.set_defaults(func=cmd_config)

@@ -1,16 +1,6 @@
 """The real-time network target: a plant served in another process (or on a lab's real-time box) over UDP.
 
-Protocol version 1, specified byte by byte in docs/network.md (every datagram: a 24-byte header, then the message's
-body; little-endian throughout; no datagram carries a non-finite number)::
-
-    offset  size  field
-    0       4     magic  b"MRTH"
-    4       2     version (uint16) = 1
-    6       1     type (uint8): 1 hello, 2 welcome, 3 command, 4 reading, 5 bye, 6 error
-    7       1     flags (uint8) = 0
-    8       4     session (uint32): chosen by the client in its hello, echoed by the target
-    12      4     seq (uint32): 0 in a hello/welcome and the reading after the reset; 1, 2, ... per command
-    16      8     t_ns (uint64): the sender's monotonic clock, ns
+Protocol version 1, specified byte by byte in docs/network.md (the header and the layouts: :mod:`marths.net.wire`).
 
 * :class:`TargetServer` serves any :class:`marths.blocks.Plant` (``marths target``): a hello resets the plant and is
   answered with a welcome (dt, channel counts, names and units) and the first reading; each command is applied for
