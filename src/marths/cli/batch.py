@@ -13,6 +13,9 @@ def _benchmark_compensation(name: str):
     """--compensator: ``sample`` (the benchmark's own), ``none``, a registered compensator, or a TOML file whose
     [compensation] section (with its option tables) is used."""
     from .. import registry
+    from ..assembly.builtins import ensure_registered
+
+    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..errors import ConfigError
 
     if name == "sample":

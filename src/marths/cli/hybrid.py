@@ -269,6 +269,9 @@ def _print_comparison(results: dict, table: dict, dof: str, fig) -> None:
 def _compensator_list(text: str | None) -> list[str]:
     """--compensators a,b,c: registered compensator names (default none, ff, ff+fb: thesis Tables 7.2/7.3)."""
     from .. import registry
+    from ..assembly.builtins import ensure_registered
+
+    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..errors import ConfigError
 
     if not text:
@@ -318,6 +321,9 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from .. import registry
+    from ..assembly.builtins import ensure_registered
+
+    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..config import load_config
     from ..procedures.simulate import simulate, write_simulation
     from ..procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model

@@ -55,10 +55,8 @@ _COMMANDS = ("run", "compare", "simulate", "identify", "design", "calibrate", "k
 
 
 def main(argv=None) -> int:
-    from ..assembly.builtins import ensure_registered
-    from ..config import NOTES
+    from ..keys import NOTES
 
-    ensure_registered()  # the built-in blocks and the plug-ins, before any command lists or builds one
     NOTES.clear()        # a command says its own notes, not those of whatever ran before it in this process
     parser = build_parser()
     _ARGV[:] = list(sys.argv[1:] if argv is None else argv)
