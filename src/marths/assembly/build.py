@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..blocks import Compensator, Plant, SetupRuntime, Substructure
+from ..blocks import Compensator, Named, Plant, Remote, SetupRuntime, Substructure
 from ..config import load_config
 from ..plant.daqmodel import daq_enabled
 from ..records import prepare_components
@@ -43,7 +43,9 @@ class Blocks:
     @property
     def platform(self):
         """The platform geometry of a platform setup (None for other setups)."""
-        return getattr(self.setup, "platform", None)
+        from ..setup.platform import PlatformSetup
+
+        return self.setup.platform if isinstance(self.setup, PlatformSetup) else None
 
     def replace(self, **changes) -> "Blocks":
         """A copy with some blocks replaced: ``blocks.replace(compensator=MyCompensator(blocks.setup.dofs))``."""
@@ -55,7 +57,7 @@ def make_plant(cfg: dict, ctx: BuildContext):
     ``[[faults]]``. A remote plant (``remote = True``: the network plant) is not wrapped here: its DAQ model and
     faults are applied where it runs (``marths target`` builds them with this same function)."""
     plant = make("plant", cfg, ctx)
-    if getattr(plant, "remote", False):
+    if isinstance(plant, Remote) and plant.remote:
         return plant
     if daq_enabled(cfg):
         from ..plant.daqmodel import daq_from_options
@@ -87,7 +89,7 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
     plant = ctx.plant
     if substructure is None:
         substructure = make("substructure", cfg, ctx)
-    elif callable(substructure) and not hasattr(substructure, "step"):   # built from the setup and plant
+    elif callable(substructure) and not isinstance(substructure, Substructure):   # built from the setup and plant
         substructure = substructure(ctx)
     ctx.substructure = substructure
     info: dict = {}
@@ -96,6 +98,6 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
         made = make("compensator", cfg, ctx)
         compensator, info = made if isinstance(made, tuple) else (made, {})
     else:  # a user object: name it by what it is, not by the configuration's mode
-        mode = getattr(compensator, "name", None) or type(compensator).__name__
+        mode = (compensator.name if isinstance(compensator, Named) else None) or type(compensator).__name__
     info = {"mode": mode, **ctx.info, **info}
     return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, "+".join(g.name for g in gms), info)
