@@ -4,10 +4,11 @@ closed form) -- through ``marths.testing.check_block``, what a plug-in author ru
 
 Each block is built from the Chapter 7 test with only its selector changed, plus the minimum it needs, named in
 :data:`MINIMUM` (the network plant: a target served here on 127.0.0.1; visa-daq: the example of the simulated
-DAQ970A). Where a built-in differs from what ``check_block`` asks, the difference is listed in :data:`KNOWN` with
-the reason and asserted as it is, not skipped: fixing the block turns its entry into a failure that says to remove
-it. ``test_every_registered_block_is_covered`` asserts that the cases are every registered name and prints the
-count per kind (past pytest's capture; under xdist a worker's output is not shown, the assertions hold).
+DAQ970A; a DAQ model: around the identified plant; a record source: its ground motion, then the run). Where a
+built-in differs from what ``check_block`` asks, the difference is listed in :data:`KNOWN` with the reason and
+asserted as it is, not skipped: fixing the block turns its entry into a failure that says to remove it.
+``test_every_registered_block_is_covered`` asserts that the cases are every registered name and prints the count per
+kind (past pytest's capture; under xdist a worker's output is not shown, the assertions hold).
 
 check_block's own refusals are checked on small blocks that break one rule each.
 """
@@ -153,7 +154,7 @@ def test_every_registered_block_is_covered(capsys):
     with capsys.disabled():
         print(f"\n{line}; checked in this process: {checked}")
     assert counts["setup"] >= 4 and counts["plant"] >= 5 and counts["substructure"] >= 4
-    assert counts["compensator"] >= 15 and counts["integrator"] >= 12
+    assert counts["compensator"] >= 15 and counts["integrator"] >= 12 and counts["record"] >= 1 and counts["daq"] >= 1
 
 
 # ----------------------------------------------------------------------------------------- check_block's refusals
@@ -284,6 +285,68 @@ def test_an_integrator_is_checked_against_the_closed_form():
     report = check_block("integrator", Lagging, raise_on_failure=False)
     assert [c.name for c in report.failures] == ["run"]
     assert "differs from the closed form by" in report.check("run").message
+
+
+def test_a_record_source_is_checked_on_its_ground_motion():
+    """The built-in source matches prepare_components to the bit; a plug-in source's array is checked for its shape,
+    the loop step (no more samples than record.duration holds) and finite values, then run."""
+    report = check_block("record", "auto", duration=0.2)
+    assert [c.name for c in report.checks] == ["build", "contract", "loop step", "finite", "second path", "run"]
+    assert report.block.shape == (201, 1) and report.blocks.record_name == "elcentro_1940_ns"
+
+    def sine(options, ctx):         # 2 s of a 1 Hz sine, whatever record.duration says
+        t = np.arange(int(round(2.0 / ctx.dt)) + 1) * ctx.dt
+        return 100.0 * np.sin(2 * np.pi * options.get("f_hz", 1.0) * t)[:, None], "sine"
+
+    long = check_block("record", sine, duration=0.2, raise_on_failure=False)
+    assert [c.name for c in long.failures] == ["loop step"] and long.name == "sine"
+    assert long.check("loop step").message.startswith("2001 samples: record.duration = 0.2 s at dt = 0.001 s holds 201")
+    short = check_block("record", sine, overrides={"record": {"duration": 3.0}}, run=False)
+    assert short.ok and short.block.shape == (2001, 1) and short.blocks.record_name == "sine"
+    bad = check_block("record", lambda options, ctx: np.zeros(5), raise_on_failure=False)
+    assert [(c.name, c.ok) for c in bad.checks] == [("build", False)]
+    assert "not a ground acceleration (samples, 1 to 3 components)" in bad.checks[0].message
+
+
+def test_a_record_source_and_a_daq_model_register_like_any_block():
+    """A plug-in record source and DAQ model: selected by [record] source and [daq] model, their options in
+    [record.<name>] and [daq.<name>], listed by marths config."""
+    from marths.config import describe, describe_data
+    from marths.plant.daqmodel import DAQPlant, daq_from_options
+
+    def ramp(options, ctx):
+        n = int(round(options["seconds"] / ctx.dt)) + 1
+        return np.linspace(0.0, 50.0, n)[:, None], "ramp"
+
+    def coarse(options, ctx):
+        return daq_from_options(ctx.plant, {"sensor_lsb": options["lsb"]}, ctx.config["loop"]["seed"])
+
+    registry.register("record", "ramp", ramp, keys={"seconds": marths.Key("float", 0.5, "length, s", 0.0, 60.0,
+                                                                          lo_open=True)}, doc="a ramp")
+    registry.register("daq", "coarse", coarse, keys={"lsb": marths.Key("float", 1e-3, "sensor LSB, mm", 0.0, 1.0,
+                                                                       lo_open=True)}, doc="a coarse DAQ")
+    try:
+        blocks = marths.build(None, {"record": {"source": "ramp", "ramp": {"seconds": 0.25}},
+                                     "daq": {"model": "coarse", "coarse": {"lsb": 2e-3}},
+                                     "compensation": {"mode": "none"}})
+        assert blocks.ground_accel.shape == (251, 1) and blocks.record_name == "ramp"
+        assert isinstance(blocks.plant, DAQPlant) and type(blocks.plant.inner).__name__ == "VirtualLBCB"
+        assert "#     ramp" in describe() and "[daq.coarse]" in describe()
+        assert describe_data()["blocks"]["record"]["ramp"]["keys"]["seconds"]["default"] == 0.5
+        report = check_block("daq", "coarse", run=False)
+        assert report.ok and report.check("wraps").message == "around a VirtualLBCB"
+    finally:
+        registry.unregister("record", "ramp")
+        registry.unregister("daq", "coarse")
+
+
+def test_a_daq_model_is_checked_as_a_plant_around_the_plant():
+    def not_around(options, ctx):            # a Plant, but no DAQ model of ctx.plant: nothing names the inner plant
+        return ctx.plant
+
+    report = check_block("daq", not_around, run=False, raise_on_failure=False)
+    assert [c.name for c in report.failures] == ["wraps"]
+    assert report.check("wraps").message.startswith("no inner: a DAQ model names the plant it is around")
 
 
 def test_docs_blocks_lists_every_protocol_and_capability():

@@ -36,6 +36,9 @@ _SIG_U = 0.009
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "record": {
+        "source": Key("str", "auto", "record source: auto (a built-in record or a PEER .AT2 / one-column file, as name "
+                      "says) or a plug-in source (registry.register('record', ...): a factory giving the ground "
+                      "motion, its options in [record.<source>])", registry="record"),
         "name": Key("any", "elcentro_1940_ns", "built-in record name (elcentro_1940_ns, northridge_1994_sylmar_ns, "
                     "kobe_1995_kjma_ns; aliases elc, nor, kob) or path of a PEER .AT2 / one-column file; a list of up "
                     "to three for the ground components x, y, z", validate=lambda v, k: _record_names(v, k),
@@ -301,10 +304,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 
 def _daq_section() -> dict[str, Key]:
-    from .plant.daqmodel import DAQ_KEYS
+    from .plant.daqmodel import DAQ_KEYS, DAQ_MODEL
 
     keys = {"enabled": Key("bool", None, "put the DAQ model below between the loop and the plant (default: on when "
-                           "any other [daq] key differs from its default)", optional=True)}
+                           "any other [daq] key differs from its default)", optional=True),
+            "model": Key("str", DAQ_MODEL, "DAQ model: converters (converters, noise and delays of the keys below) or "
+                         "a plug-in (its options in [daq.<model>])", registry="daq")}
     for name, key in DAQ_KEYS.items():
         if name.endswith("_file"):
             key = Key(**{**key.__dict__, "path": True})
@@ -372,7 +377,8 @@ def _check(section: str, name: str, value: Any, where: str) -> Any:
 
 #: sections whose blocks come from the registry: section -> registry kind; a sub-table [section.<name>] holds the
 #: options of the block registered as <name>
-BLOCK_SECTIONS = {"setup": "setup", "plant": "plant", "structure": "substructure", "compensation": "compensator"}
+BLOCK_SECTIONS = {"setup": "setup", "plant": "plant", "structure": "substructure", "compensation": "compensator",
+                  "record": "record", "daq": "daq"}
 
 
 def _option_table(section: str, name: str, value: Any, where: str):
@@ -554,12 +560,12 @@ def key_data(key: Key) -> dict:
 
 
 def describe_data() -> dict:
-    """What ``marths config`` prints, as data (``marths config --json``): ``blocks`` -> the TOML section that
-    selects the block (setup, plant, compensation, structure, integrator; specimen) -> each name -> its ``keys``
-    (everything its sub-table ``[<section>.<name>]`` takes: the registered block's option keys and the section's keys
-    it reads, those with ``stored``, where they are kept in memory; each with type, default, unit, range, choices,
-    optional, help), ``doc`` and ``origin``; ``sections`` -> every section's keys as kept in memory (the flat
-    spelling, moved keys included)."""
+    """What ``marths config`` prints, as data (``marths config --json``): ``blocks`` -> the TOML section that selects
+    the block (setup, plant, compensation, structure, integrator, record, daq; specimen) -> each name -> its ``keys``
+    (everything its sub-table ``[<section>.<name>]`` takes: the registered block's option keys and the section's keys it
+    reads, those with ``stored``, where they are kept in memory; each with type, default, unit, range, choices,
+    optional, help), ``doc`` and ``origin``; ``sections`` -> every section's keys as kept in memory (the flat spelling,
+    moved keys included)."""
     _ensure_sections()
     blocks: dict = {}
     for kind in registry.KINDS:

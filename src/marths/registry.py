@@ -1,4 +1,5 @@
-"""Named blocks: the built-in and plug-in compensators, plants, setups, substructures and integrators.
+"""Named blocks: the built-in and plug-in compensators, plants, setups, substructures, integrators, record sources
+and DAQ models.
 
 A plug-in makes its block selectable by name from TOML and the command line::
 
@@ -26,6 +27,16 @@ Factories by kind (``ctx`` is a :class:`BuildContext`):
   are built; ``ctx.design_plant`` is the plant model to design on)
 * integrator: ``factory(model, dt, **params) -> Integrator`` (a subclass of
   :class:`marths.substructure.integrators.Integrator`, or any object with its interface)
+* record: ``factory(options, ctx) -> (ground_accel, name)``: the ground acceleration, an (samples, components)
+  float array (1 to 3 components x, y, z) at the loop step ``ctx.dt`` in ``[record] units``, cut to ``[record]
+  duration`` when it is set, and the record's name (in the output's file name); a bare array is named after the
+  source. Built first (nothing else is built yet); selected by ``[record] source``, its options in
+  ``[record.<source>]``::
+
+      marths.registry.register("record", "shake-table-log", my_source, keys={"file": marths.Key("str", "", "log")})
+
+* daq: ``factory(options, ctx) -> Plant``: the plant ``ctx.plant`` wrapped in a DAQ model (a Plant around it);
+  used when ``[daq] enabled`` (or any other ``[daq]`` key differs from its default), selected by ``[daq] model``
 """
 
 from __future__ import annotations
@@ -38,10 +49,11 @@ from . import keys as _keys
 from .errors import ConfigError
 from .keys import Key
 
-KINDS = ("setup", "plant", "substructure", "compensator", "integrator")
+KINDS = ("setup", "plant", "substructure", "compensator", "integrator", "record", "daq")
 #: the configuration section whose selector key picks each kind, and that key
 SELECTORS = {"setup": ("setup", "kind"), "plant": ("plant", "model"), "substructure": ("structure", "model"),
-             "compensator": ("compensation", "mode"), "integrator": ("structure", "integrator")}
+             "compensator": ("compensation", "mode"), "integrator": ("structure", "integrator"),
+             "record": ("record", "source"), "daq": ("daq", "model")}
 
 
 @dataclass
@@ -123,6 +135,16 @@ def register_substructure(name, factory, **kw) -> Entry:
 def register_integrator(name, factory, **kw) -> Entry:
     """Register an integrator: a class or factory called as ``factory(model, dt, **params)``."""
     return register("integrator", name, factory, **kw)
+
+
+def register_record(name, factory, **kw) -> Entry:
+    """Register a record source ``factory(options, ctx) -> (ground_accel, name)``; see the module docstring."""
+    return register("record", name, factory, **kw)
+
+
+def register_daq(name, factory, **kw) -> Entry:
+    """Register a DAQ model ``factory(options, ctx) -> Plant`` around ``ctx.plant``."""
+    return register("daq", name, factory, **kw)
 
 
 def unregister(kind: str, name: str) -> None:

@@ -1,10 +1,11 @@
 """Build a test: a validated configuration -> the blocks of the test, every one through the registry.
 
-:func:`build` (= ``marths.build``) validates the configuration and builds, in order, the setup, the plant (behind
-the DAQ model of ``[daq]`` and the faults of ``[[faults]]``), the substructure and the compensator, each by the
-factory registered under the name the configuration gives, with its validated option table and a
-:class:`~marths.registry.BuildContext` holding the blocks built before it. A block given as an object is used as
-is. :class:`Blocks` is the assembled test, a public value: build it, replace a block, run it.
+:func:`build` (= ``marths.build``) validates the configuration and builds, in order, the ground motion (the record
+source of ``[record] source``), the setup, the plant (behind the DAQ model of ``[daq] model`` and the faults of
+``[[faults]]``), the substructure and the compensator, each by the factory registered under the name the
+configuration gives, with its validated option table and a :class:`~marths.registry.BuildContext` holding the
+blocks built before it. A block given as an object is used as is. :class:`Blocks` is the assembled test, a public
+value: build it, replace a block, run it.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ import numpy as np
 
 from ..blocks import Compensator, Named, Plant, Remote, SetupRuntime, Substructure
 from ..config import load_config
+from ..errors import ConfigError
 from ..plant.daqmodel import daq_enabled
-from ..records import prepare_components
 from ..registry import BuildContext
 from .builtins import make
 
@@ -59,11 +60,8 @@ def make_plant(cfg: dict, ctx: BuildContext):
     plant = make("plant", cfg, ctx)
     if isinstance(plant, Remote) and plant.remote:
         return plant
-    if daq_enabled(cfg):
-        from ..plant.daqmodel import daq_from_options
-
-        daq = {k: v for k, v in cfg["daq"].items() if k != "enabled"}
-        plant = daq_from_options(plant, daq, cfg["loop"]["seed"])
+    if daq_enabled(cfg):       # the DAQ model of [daq] model, around the plant (ctx.plant: the inner plant)
+        plant = make("daq", cfg, dataclasses.replace(ctx, plant=plant))
     if cfg["faults"]:  # outside the DAQ: a frozen reading stays exactly frozen
         from ..plant.faults import faults_from_config
 
@@ -71,19 +69,33 @@ def make_plant(cfg: dict, ctx: BuildContext):
     return plant
 
 
+def ground_motion(cfg: dict, ctx: BuildContext, record=None) -> tuple[np.ndarray, str]:
+    """(ground acceleration (samples, components), record name) of the record source ``[record] source`` (or
+    ``record``, what a source returns, given as is): a source's ``(array, name)``, or a bare array named after the
+    source."""
+    made = record if record is not None else make("record", cfg, ctx)
+    ag, name = made if isinstance(made, tuple) else (made, cfg["record"]["source"])
+    if not (isinstance(ag, np.ndarray) and ag.ndim == 2 and 1 <= ag.shape[1] <= 3 and len(ag) > 0):
+        what = "the record given" if record is not None else f"record.source = '{cfg['record']['source']}'"
+        shape = ag.shape if isinstance(ag, np.ndarray) else ""
+        raise ConfigError(f"{what} gave {type(ag).__name__} {shape}, not a ground acceleration (samples, 1 to 3 "
+                          "components)")
+    return ag, str(name)
+
+
 def build(config=None, overrides: dict | None = None, *, setup=None, plant=None, substructure=None,
-          compensator=None) -> Blocks:
+          compensator=None, record=None) -> Blocks:
     """Validate the configuration and build every block of the test; a block given as an object is used as is.
     ``substructure`` may also be a callable ``f(ctx)`` that builds it from the setup and plant built here
-    (``ctx.setup``, ``ctx.plant``; ``marths site`` builds its remote client so)."""
+    (``ctx.setup``, ``ctx.plant``; ``marths site`` builds its remote client so). ``record``: the ground motion as a
+    record source returns it, ``(ground_accel, name)`` or an array, instead of ``[record] source``'s."""
     cfg = load_config(config, overrides)
     dt = cfg["loop"]["dt"]
-    rec = cfg["record"]
-    ag, gms = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
+    ctx = BuildContext(cfg, dt)
+    ag, record_name = ground_motion(cfg, ctx, record)
     from ..substructure.hybrid import ground_signals
 
-    ground = ground_signals(ag.shape[1], rec["units"])
-    ctx = BuildContext(cfg, dt, ground=ground)
+    ctx.ground = ground_signals(ag.shape[1], cfg["record"]["units"])
     ctx.setup = setup if setup is not None else make("setup", cfg, ctx)
     ctx.plant = plant if plant is not None else make_plant(cfg, ctx)
     plant = ctx.plant
@@ -100,4 +112,4 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
     else:  # a user object: name it by what it is, not by the configuration's mode
         mode = (compensator.name if isinstance(compensator, Named) else None) or type(compensator).__name__
     info = {"mode": mode, **ctx.info, **info}
-    return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, "+".join(g.name for g in gms), info)
+    return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, record_name, info)

@@ -1,10 +1,12 @@
 """marths' own blocks, registered in :mod:`marths.registry` under the names the configuration uses.
 
-One registration style for every kind, the plug-ins' own: a factory with the registry's signature
-``factory(options, ctx)`` (integrators: ``cls(model, dt, **params)``) plus its declared keys and a one-line
-description. :func:`ensure_registered` registers the built-ins once, then calls the plug-ins' entry points; the
-configuration (:mod:`marths.config`) and the build (:mod:`marths.assembly.build`) call it before they look a name up,
-so the registry itself never imports a block. Heavy imports happen inside the factories.
+One registration style for every kind, the plug-ins' own: a factory with the registry's signature ``factory(options,
+ctx)`` (integrators: ``cls(model, dt, **params)``) plus its declared keys and a one-line description; the record
+source ``auto`` and the DAQ model ``converters`` read their section's own keys (``[record] name``, ``[daq]
+sensor_lsb``, ...), as the virtual LBCBs read theirs. :func:`ensure_registered` registers the built-ins once, then
+calls the plug-ins' entry points; the configuration (:mod:`marths.config`) and the build
+(:mod:`marths.assembly.build`) call it before they look a name up, so the registry itself never imports a block.
+Heavy imports happen inside the factories.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Callable, NamedTuple
 
 from .. import registry
 from ..errors import ConfigError
+from ..plant.daqmodel import DAQ_MODEL
 from ..plant.design_model import design_model
 from ..plant.lbcb import build_plant, physical_keys, rig_errors
 
@@ -119,6 +122,25 @@ def lti_compensator(options, ctx):
     return lti_compensator_factory(options, ctx)
 
 
+# ---------------------------------------------------------------------------------------- record source, DAQ model
+def auto_record(options, ctx):
+    """A built-in record by name or a PEER .AT2 / one-column file: [record] name, scale, duration, units."""
+    from ..records import prepare_components
+
+    rec = ctx.config["record"]
+    ag, gms = prepare_components(rec["name"], rec["scale"], ctx.dt, rec["duration"], rec["units"])
+    return ag, "+".join(g.name for g in gms)
+
+
+def converters_daq(options, ctx):
+    """The DAQ model of converters, noise and delays around the plant: D/A, A/D, sensor noise of the [daq] keys."""
+    from ..plant.daqmodel import DAQ_KEYS, daq_from_options
+
+    cfg = ctx.config
+    daq = {k: v for k, v in cfg["daq"].items() if k in DAQ_KEYS}
+    return daq_from_options(ctx.plant, daq, cfg["loop"]["seed"])
+
+
 # ---------------------------------------------------------------------------------------------------- the table
 def _first_line(fn) -> str:
     """The first line of a factory's docstring (its one-line description in ``marths config``)."""
@@ -167,6 +189,12 @@ def builtins() -> list[Builtin]:
                 "mixed-sensitivity feedback (hinfsyn's SLICOT SB10AD) on the plant model"),
     ]
     rows += [Builtin("integrator", name, cls, {}, cls.describe) for name, cls in INTEGRATORS.items()]
+    rows += [
+        Builtin("record", "auto", auto_record, {}, "a built-in record by name, or a PEER .AT2 / one-column file "
+                "([record] name, scale, duration, units)"),
+        Builtin("daq", DAQ_MODEL, converters_daq, {}, "the DAQ model around the plant: D/A and A/D converters, "
+                "sensor noise, conversion delays (the [daq] keys)"),
+    ]
     return rows
 
 

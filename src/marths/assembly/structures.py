@@ -182,6 +182,9 @@ def _opensees(cfg: dict, dt: float, setup):
     from ..substructure.opensees import OpenSeesShearBuilding
 
     interface = cfg["structure"]["interface"]
+    if cfg["record"].get("source", "auto") != "auto":     # it prepares [record] name itself, at its own step
+        raise ConfigError(f"structure.model = 'opensees' reads record.name itself: record.source = "
+                          f"'{cfg['record']['source']}' is not supported (use 'auto')")
     return OpenSeesShearBuilding.from_config(cfg, dt, hybrid=True, dofs=setup.dofs, forces=setup.forces,
                                              interface=interface[0] if interface else 0)
 

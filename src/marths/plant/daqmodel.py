@@ -55,7 +55,7 @@ from ..keys import Key, check_options
 from ..errors import ConfigError, InterlockError
 from .wrapper import PlantWrapper, require_plant
 
-__all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "daq_from_options", "daq_enabled", "GROUPS"]
+__all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "DAQ_MODEL", "daq_from_options", "daq_enabled", "GROUPS"]
 
 _CHUNK = 4096
 #: reading groups: (attribute of the plant, declaration attribute, option prefix, words)
@@ -469,6 +469,9 @@ def _group_keys(prefix: str, words: str, noise: bool) -> dict:
     return keys
 
 
+#: the name this model is registered under (``[daq] model``, marths.assembly.builtins)
+DAQ_MODEL = "converters"
+
 DAQ_KEYS: dict[str, Key] = {
     **_group_keys("command", "commands (D/A)", False),
     **_group_keys("lvdt", "LVDTs (A/D)", True),
@@ -498,8 +501,10 @@ def daq_from_options(inner, options: dict, seed: int = 0) -> DAQPlant:
 
 def daq_enabled(cfg: dict) -> bool:
     """Whether a run of the configuration ``cfg`` wraps its plant in the DAQ model of its [daq] table: ``enabled``
-    when set, else whether any other [daq] key differs from its default."""
+    when set, else whether any other [daq] key differs from its default (``model``: another than
+    :data:`DAQ_MODEL`)."""
     d = cfg["daq"]
     if d.get("enabled") is not None:
         return bool(d["enabled"])
-    return any(v != DAQ_KEYS[k].default for k, v in d.items() if k in DAQ_KEYS)
+    return d.get("model", DAQ_MODEL) != DAQ_MODEL or any(v != DAQ_KEYS[k].default for k, v in d.items()
+                                                         if k in DAQ_KEYS)

@@ -16,7 +16,9 @@ them, not writing its inputs), that **reset** undoes a step, a **non-finite inpu
 returns False, a compensator or substructure does not raise and recovers on ``reset``, a plant never turns a NaN
 command into a trusted reading), its optional **capabilities**, ``lti()`` where it is **Linear**, and a **run** of
 ``duration`` s (1) through ``marths.run`` (nothing written). An integrator is checked in its smallest loop: the
-Chapter 7 reference SDOF for one second under a step of ground acceleration, against the closed form.
+Chapter 7 reference SDOF for one second under a step of ground acceleration, against the closed form. A record
+source is checked on the ground motion it gives the test, a DAQ model as a plant around the configuration's plant
+(:mod:`marths.testing.sources`).
 
 It returns a :class:`CheckReport` (``report.ok``, ``report.failures``, ``report.check("run")``) or raises
 :class:`BlockCheckError` (an AssertionError) whose message lists every failed check, one a line.

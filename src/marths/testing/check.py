@@ -12,13 +12,14 @@ from ..errors import MarthsError
 from .checks import capabilities, role_checks
 from .integrators import integrator_checks, reference_sdof
 from .results import BlockCheckError, Check, CheckFailure, CheckReport
+from .sources import daq_checks, record_checks
 
 #: the loop's own channels of the record, which a run must keep finite (a monitor may hold NaN: not measured)
 LOOP_CHANNELS = ("ground_accel", "target", "command", "measured", "actuator_command", "actuator_stroke",
                  "sensor_stroke", "load_cell", "restoring_force", "substructure_state")
 #: the blocks a factory of each kind sees built in its BuildContext (marths.registry's order)
 BUILT_BEFORE = {"setup": (), "plant": ("setup",), "substructure": ("setup", "plant"),
-                "compensator": ("setup", "plant", "substructure")}
+                "compensator": ("setup", "plant", "substructure"), "daq": ("setup", "plant"), "record": ()}
 
 
 def _overrides(kind: str, config, overrides, duration: float, name: str | None = None) -> dict:
@@ -34,13 +35,13 @@ def _overrides(kind: str, config, overrides, duration: float, name: str | None =
             ov[sec] = table
     if name is not None:
         sec, key = registry.SELECTORS[kind]
-        ov[sec] = {**ov.get(sec, {}), key: name}
+        ov[sec] = {**ov.get(sec, {}), key: name, **({"enabled": True} if kind == "daq" else {})}
     return ov
 
 
 #: the contract of each role (a callable that has it is a block, not a factory)
 CONTRACTS = {"setup": B.SetupRuntime, "plant": B.Plant, "substructure": B.Substructure,
-             "compensator": B.Compensator}
+             "compensator": B.Compensator, "daq": B.Plant}
 
 
 def _is_object(block, kind: str = "integrator") -> bool:
@@ -50,9 +51,9 @@ def _is_object(block, kind: str = "integrator") -> bool:
 
 
 def _roles(blocks) -> dict:
-    """{role: block} of an assembled test."""
+    """{role: block} of an assembled test (the DAQ model: the plant; the record source: the ground motion)."""
     return {"setup": blocks.setup, "plant": blocks.plant, "substructure": blocks.substructure,
-            "compensator": blocks.compensator}
+            "compensator": blocks.compensator, "daq": blocks.plant, "record": blocks.ground_accel}
 
 
 def _from_factory(kind: str, factory, options, config, ov: dict, others: dict):
@@ -60,7 +61,16 @@ def _from_factory(kind: str, factory, options, config, ov: dict, others: dict):
     configuration builds before it; returns (block, blocks)."""
     from ..assembly.build import build
 
+    if kind == "record":     # built first, from the configuration alone
+        from ..config import load_config
+
+        cfg = load_config(config, ov)
+        blocks = build(config, ov, record=factory(dict(options or {}), registry.BuildContext(cfg, cfg["loop"]["dt"])),
+                       **others)
+        return blocks.ground_accel, blocks
     ov0 = {**ov, "compensation": {**ov.get("compensation", {}), "mode": "none"}} if kind == "compensator" else ov
+    if kind == "daq":        # around the configuration's plant, without [daq] and [[faults]]
+        ov0 = {**ov, "daq": {**ov.get("daq", {}), "enabled": False}, "faults": []}
     blocks0 = build(config, ov0, **others)
     ctx = registry.BuildContext(blocks0.config, blocks0.config["loop"]["dt"], ground=blocks0.substructure.ground)
     given = dict(others)
@@ -71,7 +81,7 @@ def _from_factory(kind: str, factory, options, config, ov: dict, others: dict):
     info = {}
     if kind == "compensator" and isinstance(made, tuple):
         made, info = made
-    given[kind] = made
+    given["plant" if kind == "daq" else kind] = made
     blocks = build(config, ov, **given)
     if info:
         blocks = blocks.replace(design_info={**blocks.design_info, **info})
@@ -86,13 +96,21 @@ def _assemble(kind: str, block, options, config, overrides, duration: float, oth
     ensure_registered()
     if isinstance(block, str):
         registry.get(kind, block)     # an unknown name is refused with the registered ones
+        if kind == "daq":                     # its factory around the configuration's plant, as make_plant calls it
+            from ..assembly.builtins import make
+
+            made, blocks = _from_factory(kind, lambda options, ctx: make(kind, ctx.config, ctx), None, config,
+                                         _overrides(kind, config, overrides, duration, block), others)
+            return block, made, blocks
         blocks = build(config, _overrides(kind, config, overrides, duration, block), **others)
         return block, _roles(blocks)[kind], blocks
     ov = _overrides(kind, config, overrides, duration)
     if _is_object(block, kind):     # (an object without its contract fails the contract check, naming it)
-        return _label(block), block, build(config, ov, **others, **{kind: block})
+        role = {"daq": "plant"}.get(kind, kind)
+        blocks = build(config, ov, **others, **{role: block})
+        return _label(block), _roles(blocks)[kind], blocks
     made, blocks = _from_factory(kind, block, options, config, ov, others)
-    return _label(made), made, blocks
+    return (block.__name__ if kind == "record" and inspect.isroutine(block) else _label(made)), made, blocks
 
 
 def _label(block) -> str:
@@ -199,7 +217,9 @@ def _check_role(kind, block, options, config, overrides, duration, nan, run, oth
         label = block if isinstance(block, str) else _label(block)
         return CheckReport(kind, str(label), None, checks=[Check("build", False, f"{type(exc).__name__}: {exc}")])
     report = CheckReport(kind, name, made, capabilities(made), [Check("build", True, "")], blocks)
-    for cname, fn in role_checks(kind, nan):
+    checks = (record_checks(block if isinstance(block, str) else None) if kind == "record" else
+              daq_checks(nan) if kind == "daq" else role_checks(kind, nan))
+    for cname, fn in checks:
         if _attempt(report, cname, fn, made, blocks) is None and cname == "contract":
             report.checks.append(Check("run", None, "not run: the block does not have its contract"))
             return report
