@@ -327,7 +327,6 @@ def cmd_simulate(args) -> int:
     from ..config import load_config
     from ..procedures.simulate import simulate, write_simulation
     from ..procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model
-    from ..records import prepare_components
     from ..store.naming import free_path, output_file, safe
     from ..substructure.models import partition
 
@@ -349,9 +348,12 @@ def cmd_simulate(args) -> int:
     _announce_compile(args)
     dt = cfg["loop"]["dt"]
     rec = cfg["record"]
-    ag, gms = prepare_components(rec["name"], rec["scale"], dt, rec["duration"], rec["units"])
+    from ..assembly.build import ground_motion
+    from ..registry import BuildContext
+
+    ag, record_name = ground_motion(cfg, BuildContext(cfg, dt))   # [record] source (a plug-in's too)
     sc = cfg["structure"]
-    names = " + ".join(g.name for g in gms)
+    names = record_name.replace("+", " + ")
     _say(args, f"marths {__version__}: simulate {sc['model']} ({sc['integrator']}) under {names} at "
                f"{_scale_text(rec['scale'])} of PGA, dt = {1000 * dt:g} ms")
     if sc["model"] == "opensees":
@@ -374,7 +376,7 @@ def cmd_simulate(args) -> int:
     files = []
     path = None
     if not args.no_record:
-        stem = safe(f"simulate_{'+'.join(g.name for g in gms)}_{sc['model']}_{name}")
+        stem = safe(f"simulate_{record_name}_{sc['model']}_{name}")
         path = free_path(output_file(args.output, args.name, "marths_output", stem, ".h5"), args.overwrite)
         write_simulation(path, res, ag, cfg, {"structure": sc["model"], "dof": int(dof)})
         files.append(path)
