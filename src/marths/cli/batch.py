@@ -5,17 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import _announce_compile, _emit, _fmt, _Progress, _say, _writes
+from .common import _announce_compile, _emit, _fmt, _Progress, _registry, _say, _writes
 
 
 # --------------------------------------------------------------------------------------------------------- benchmark
 def _benchmark_compensation(name: str):
     """--compensator: ``sample`` (the benchmark's own), ``none``, a registered compensator, or a TOML file whose
     [compensation] section (with its option tables) is used."""
-    from .. import registry
-    from ..assembly.builtins import ensure_registered
-
-    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..errors import ConfigError
 
     if name == "sample":
@@ -33,6 +29,7 @@ def _benchmark_compensation(name: str):
         if not isinstance(table, dict):
             raise ConfigError(f"--compensator {name}: the file has no [compensation] section")
         return table
+    registry = _registry()
     if name not in registry.names("compensator"):
         raise ConfigError(f"--compensator {name!r} is not one of: sample, {', '.join(registry.names('compensator'))}, "
                           f"or a TOML file with a [compensation] section")

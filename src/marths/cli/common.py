@@ -48,6 +48,15 @@ class _Progress:
         sys.stderr.flush()
 
 
+def _registry():
+    """:mod:`marths.registry` with the built-ins and the plug-ins registered (a command that lists it)."""
+    from .. import registry
+    from ..assembly.builtins import ensure_registered
+
+    ensure_registered()
+    return registry
+
+
 def _say(args, text: str) -> None:
     """A message on stderr unless -q."""
     if not getattr(args, "quiet", False):

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from .._version import __version__
 from ..metrics.thesis import THESIS_TABLE_7_2, THESIS_TABLE_7_3
-from .common import (STRATEGY, _announce_compile, _banner, _emit, _fmt, _notes, _overrides, _Progress, _run_timing,
-                     _say, _scale_text, _scenario, _writes)
+from .common import (STRATEGY, _announce_compile, _banner, _emit, _fmt, _notes, _overrides, _Progress, _registry,
+                     _run_timing, _say, _scale_text, _scenario, _writes)
 
 
 def _thesis_reference(summary: dict, config: dict, table=None):
@@ -268,16 +268,12 @@ def _print_comparison(results: dict, table: dict, dof: str, fig) -> None:
 
 def _compensator_list(text: str | None) -> list[str]:
     """--compensators a,b,c: registered compensator names (default none, ff, ff+fb: thesis Tables 7.2/7.3)."""
-    from .. import registry
-    from ..assembly.builtins import ensure_registered
-
-    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..errors import ConfigError
 
     if not text:
         return ["none", "ff", "ff+fb"]
     names = [t.strip() for t in text.split(",") if t.strip()]
-    known = registry.names("compensator")
+    known = _registry().names("compensator")
     for n in names:
         if n not in known:
             raise ConfigError(f"--compensators: {n!r} is not a registered compensator (one of {', '.join(known)})")
@@ -320,10 +316,6 @@ def cmd_simulate(args) -> int:
     """The numerical model alone under a record: the reference response a hybrid test is compared against."""
     import numpy as np
 
-    from .. import registry
-    from ..assembly.builtins import ensure_registered
-
-    ensure_registered()   # the built-ins and the plug-ins, before the registry is listed
     from ..config import load_config
     from ..procedures.simulate import simulate, write_simulation
     from ..procedures.structures import experimental_matrices, integrator_params, interface_dofs, reference_model
@@ -331,7 +323,7 @@ def cmd_simulate(args) -> int:
     from ..substructure.models import partition
 
     if args.integrator == "list":
-        for e in registry.entries("integrator"):
+        for e in _registry().entries("integrator"):
             print(f"  {e.name:<17} {e.doc}" + ("" if e.origin == "built-in" else f"  [{e.origin}]"))
         return 0
     o = _overrides(args)

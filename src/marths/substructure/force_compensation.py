@@ -33,6 +33,12 @@ from ..blocks import (Closing, Driven, Ending, GroundAware, Kinded, Modeled, Mod
 from ..control.adaptive_mimo import _biquad_chain
 
 
+#: the optional capabilities a wrapper takes from its inner, once (each protocol's one member, fixed when built)
+_COPIED = ((Named, "name"), (Kinded, "kind"), (Stepped, "dt"), (Driven, "driven"), (MultiRate, "multirate"),
+           (GroundAware, "set_ground"), (Starting, "start"), (Closing, "close"), (Modeled, "model"),
+           (ModelLogging, "model_log"))
+
+
 class ForceCompensated:
     """``inner`` with its force input corrected (module docstring). ``setup`` gives the measured DOFs ``y``."""
 
@@ -53,26 +59,9 @@ class ForceCompensated:
             self._zg = np.zeros((self._sos.shape[0], 2, n))
         self._uf, self._gf = np.zeros(n), np.zeros(n)
         # the optional capabilities the inner has, checked once (values it fixes when it is built)
-        if isinstance(inner, Named):
-            self.name = inner.name
-        if isinstance(inner, Kinded):
-            self.kind = inner.kind
-        if isinstance(inner, Stepped):
-            self.dt = inner.dt
-        if isinstance(inner, Driven):
-            self.driven = inner.driven
-        if isinstance(inner, MultiRate):
-            self.multirate = inner.multirate
-        if isinstance(inner, GroundAware):
-            self.set_ground = inner.set_ground
-        if isinstance(inner, Starting):
-            self.start = inner.start
-        if isinstance(inner, Closing):
-            self.close = inner.close
-        if isinstance(inner, Modeled):
-            self.model = inner.model
-        if isinstance(inner, ModelLogging):
-            self.model_log = inner.model_log
+        for proto, member in _COPIED:
+            if isinstance(inner, proto):
+                setattr(self, member, getattr(inner, member))
 
     def __new__(cls, inner, *args, **kwargs):
         # around a substructure that can end the test itself, the class that reads its ending live
