@@ -232,3 +232,19 @@ def test_hybrid_simulation_agrees_with_opensees(opensees):
     assert opensees["stable"] and opensees["peak"] > 1.0
     assert opensees["err"] < 1e-4 * opensees["peak"]
     assert opensees["target_ok"] and opensees["built"] == "Frame3DOpenSees"
+
+
+def test_mass_eccentricity_moves_the_centre_of_mass_and_keeps_the_total():
+    """[structure.frame3d] mass_eccentricity = (e_x, e_y): the floor's centre of mass sits e times the plan's length
+    off its centre (the nodes' own masses, summed, are the truth) and the total mass is that of the symmetric
+    frame."""
+    sym = chapter7_frame(node_mass=1e-3)
+    ecc = chapter7_frame(node_mass=1e-3, mass_eccentricity=(0.1, 0.05))
+    m_sym, m_ecc = np.asarray(sym.frame.mass), np.asarray(ecc.frame.mass)
+    xy = np.asarray(ecc.frame.coords)[:, :2]
+    assert m_ecc.sum() == pytest.approx(m_sym.sum(), rel=1e-12)
+    centre = (m_ecc[:, None] * xy).sum(axis=0) / m_ecc.sum()
+    plan_centre = (m_sym[:, None] * xy).sum(axis=0) / m_sym.sum()
+    np.testing.assert_allclose(centre - plan_centre, [0.1 * 2000.0, 0.05 * 1500.0], rtol=1e-12)
+    with pytest.raises(ConfigError, match="eccentricity"):
+        chapter7_frame(mass_eccentricity=(0.3, 0.3))

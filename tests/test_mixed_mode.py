@@ -150,10 +150,12 @@ def test_a_force_target_beyond_the_rig_is_refused_before_the_run(tmp_path):
 
 
 def test_the_six_dof_frame_drives_every_dof_and_ff_fb_tracks_better(tmp_path):
-    """examples/column_6dof.toml: the 3-D frame drives all six DOFs of the column's top (two ground components),
-    uz in force control; ff+fb against no compensation on the translations. Measured (20 s): u_x NPAE 4.33 % vs
-    18.5 %, u_y 6.55 % vs 19.2 % (ratios 0.23 and 0.34; the issue's goal of 1/5 is not met on u_y), uz force error
-    RMS 0.023 kN; the rotations' targets are a few 1e-5 rad, below the platform's cross-talk (NPAE in the hundreds)."""
+    """examples/column_6dof.toml: the 3-D frame (slender beams, a 10 % mass eccentricity) drives all six DOFs of the
+    column's top (two ground components), uz in force control; ff+fb with the load trains' deformation corrected
+    against no compensation (the same correction). Measured (20 s): NPAE u_x 4.02 % vs 18.9 %, u_y 4.51 % vs
+    20.6 % (ratios 0.21, 0.22), r_x 10.2 % vs 17.7 %, r_y 5.85 % vs 17.6 %, r_z 27.0 % vs 40.5 % (0.58, 0.33,
+    0.67: the rotations' errors are at the string pots' noise, 2e-4 rad at its peak; the issue's 1/5 is not met
+    there), uz force error RMS 0.018 kN."""
     outs = {}
     for mode in ("ff+fb", "none"):
         p = run_marths("run", str(EXAMPLES / "column_6dof.toml"), "--compensation", mode, "--json", cwd=tmp_path)
@@ -163,5 +165,7 @@ def test_the_six_dof_frame_drives_every_dof_and_ff_fb_tracks_better(tmp_path):
     assert ff["executive"]["interlock"] == "" and ff["dofs"]["uz"]["mode"] == "force"
     assert all(ff["dofs"][d]["npae_pct"] is not None for d in ("ux", "uy", "rx", "ry", "rz"))    # every DOF driven
     for d in ("ux", "uy"):
-        assert ff["dofs"][d]["npae_pct"] <= 0.45 * none["dofs"][d]["npae_pct"]
+        assert ff["dofs"][d]["npae_pct"] <= 0.3 * none["dofs"][d]["npae_pct"]
+    for d in ("rx", "ry", "rz"):
+        assert ff["dofs"][d]["npae_pct"] <= 0.8 * none["dofs"][d]["npae_pct"]
     assert ff["force_control"]["uz"]["rms_error"] <= 0.01 * 5.0

@@ -7,6 +7,9 @@ loop and the assembly check once, ``isinstance(block, P)``, never by probing att
 * :class:`SeriesCompliant`: a virtual plant with a spring in series between its platform and its specimen (added
   compliance), what the compliance strategy of the force DOFs defaults its spring to. Built-in: the physical LBCB
   with ``[plant.physical] series_stiffness``.
+* :class:`LoadTrainCompliant`: a plant whose actuators reach the platform through load trains of known stiffness
+  (the elastic deformation of the loading assembly that the inner loops do not see), what the deformation
+  correction defaults to. Built-in: the physical LBCB.
 """
 
 from __future__ import annotations
@@ -29,3 +32,13 @@ class SeriesCompliant(Protocol):
     unit, inf where there is none)."""
 
     series_stiffness: np.ndarray
+
+
+@runtime_checkable
+class LoadTrainCompliant(Protocol):
+    """``train_stiffness``: a plant's load trains (load cell, swivels, mounting between each actuator's inner-loop
+    sensor and the platform), one stiffness per actuator (force units per actuator unit), what the deformation
+    correction of the compensators defaults to (``[compensation] deformation = "load-train"``). Built-in: the
+    physical LBCB."""
+
+    train_stiffness: np.ndarray

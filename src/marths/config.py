@@ -266,6 +266,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sigma_u2_mm2": Key("float", 7e-5, "Kalman filter: translation variance, mm^2", 0.0, INF, lo_open=True),
         "sigma_theta2_deg2": Key("float", 2e-6, "Kalman filter: rotation variance, deg^2", 0.0, INF, lo_open=True),
         "q": Key("float", 10.0, "Kalman filter: R_v = q Q_w", 0.0, INF, lo_open=True),
+        "deformation": Key("str", "none", "correct the elastic deformation of the loading assembly ahead of the "
+                           "compensator: none, or load-train (target r -> r + C K r, C = (J^T K_t J)^-1 from the "
+                           "load trains' stiffness; docs/compensators.md)", choices=("none", "load-train")),
+        "train_stiffness": Key("any", None, "deformation = load-train: the load trains' stiffness, one number or "
+                               "one per actuator, force units per actuator unit (default: the plant's)",
+                               optional=True),
+        "specimen_stiffness": Key("matrix", None, "deformation = load-train: the specimen's stiffness at the "
+                                  "setup's DOFs (default: the plant's)", optional=True),
     },
     "site": {
         "host": Key("str", "127.0.0.1", "marths site: the address it listens on (loopback unless you say otherwise)"),

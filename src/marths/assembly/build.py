@@ -17,7 +17,9 @@ import numpy as np
 
 from ..blocks import Compensator, Named, Plant, Remote, SetupRuntime, Substructure
 from ..config import load_config
-from ..control.force_strategies import preload_steps
+from ..control.deformation import DeformationCorrection, deformation_correction
+from ..control.force_loop import ForceLoop
+from ..control.force_strategies import force_dofs, preload_steps
 from ..errors import ConfigError
 from ..plant.daqmodel import daq_enabled
 from ..registry import BuildContext
@@ -115,9 +117,15 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
         compensator, info = made if isinstance(made, tuple) else (made, {})
     else:  # a user object: name it by what it is, not by the configuration's mode
         mode = (compensator.name if isinstance(compensator, Named) else None) or type(compensator).__name__
+    if cfg["compensation"]["deformation"] != "none":    # the load trains' stretch, ahead of the compensator
+        iF = force_dofs(cfg, ctx.setup) if cfg["force"]["dofs"] else ()
+        compensator = deformation_correction(compensator, cfg, ctx.setup, plant, iF)
+        info["deformation"] = cfg["compensation"]["deformation"]
     if cfg["force"]["dofs"]:      # mixed mode: the force DOFs' strategy around the displacement compensator
         ctx.compensator = compensator
         compensator = make("force", cfg, ctx)
+        if isinstance(ctx.compensator, DeformationCorrection) and isinstance(compensator, ForceLoop):
+            ctx.compensator.follow_forces(compensator.iF, compensator.force_target)
         info["force"] = {"dofs": list(cfg["force"]["dofs"]), "strategy": cfg["force"]["strategy"],
                          "preload_s": n_pre * dt}
     info = {"mode": mode, **ctx.info, **info}

@@ -104,6 +104,8 @@ class RecordingPlant:
     sensor_channels = property(lambda self: self.plant.sensor_channels)
     load_cell_channels = property(lambda self: self.plant.load_cell_channels)
     fk_failures = property(lambda self: self.plant.fk_failures)
+    K = property(lambda self: self.plant.K)
+    train_stiffness = property(lambda self: self.plant.train_stiffness)
 
     def monitors(self) -> dict:
         """The wrapped plant's extra channels (:class:`~marths.blocks.Monitored`)."""

@@ -124,6 +124,9 @@ FRAME3D_KEYS = {
                     0.0, INF, lo_open=True),
     "rotary_radius_mm": Key("float", 100.0, "radius of gyration r of every top node's rotary inertia m r^2 about "
                             "x, y and z, mm", 0.0, INF, lo_open=True),
+    "mass_eccentricity": Key("list", [0.0, 0.0], "offset of the floor's centre of mass from the plan's centre, "
+                             "fractions of the plan's length along x and y (accidental torsion: 0.05, ASCE 7-16 "
+                             "12.8.4.2); the top nodes' masses vary linearly across the plan", -0.5, 0.5, length=2),
     "zeta": Key("float", 0.05, "Rayleigh damping ratio of the reference frame at the two modes", 0.0, 1.0,
                 hi_open=True),
     "modes": Key("list", [1, 2], "the two modes (1-based) of the Rayleigh damping", 1, 100000, length=2,
@@ -154,7 +157,7 @@ def frame3d_built(cfg: dict):
     o = frame3d_options(cfg)
     return chapter7_frame(o["bays"], o["bay_mm"], o["story_height_mm"], o["column_diameter_mm"], o["beam_mm"],
                           o["E_kN_mm2"], o["nu"], o["node_mass"], o["period_s"], o["rotary_radius_mm"],
-                          o["experimental_column"])
+                          o["experimental_column"], o["mass_eccentricity"])
 
 
 def frame3d_ground(cfg: dict) -> str:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..blocks import Monitor, Signals
+from ..blocks import HealthReporting, Monitor, Monitored, Signals
 
 #: kinds of a force-loop trip (code = kind * 10000 + force DOF index)
 DISPLACEMENT, VELOCITY, ERROR = 1, 2, 3
@@ -201,9 +201,10 @@ class ForceLoop:
         self.inner.step(self.r, y, u)
 
     def health(self):
-        """(interlock, one-line reason) of the first limit the force loop broke, or None (:class:`HealthReporting`)."""
+        """(interlock, one-line reason) of the first limit the force loop broke, else the inner compensator's, or None
+        (:class:`HealthReporting`)."""
         if self.code < 0:
-            return None
+            return self.inner.health() if isinstance(self.inner, HealthReporting) else None
         kind, i = divmod(self.code, 10000)
         dof = self.setup.dofs.names[int(self.iF[i])]
         unit = self.setup.dofs.units[int(self.iF[i])]
@@ -218,12 +219,13 @@ class ForceLoop:
                 f"limit {self.lim_e[i]:g} {funit} (force.error_limit; the specimen softened or broke?)")
 
     def monitors(self) -> dict:
-        """The record's extra channels: ``force_target`` and ``force_command`` (the force DOFs' displacement
-        targets the outer loop gave the inner compensator)."""
+        """The record's extra channels: the inner compensator's, ``force_target`` and ``force_command`` (the force
+        DOFs' displacement targets the outer loop gave the inner compensator)."""
         names = tuple(self.setup.dofs.names[int(i)] for i in self.iF)
         funits = tuple(self.setup.forces.units[int(i)] for i in self.iF)
         units = tuple(self.setup.dofs.units[int(i)] for i in self.iF)
-        return {"force_target": Monitor(self.force_target, Signals(names, funits),
+        inner = self.inner.monitors() if isinstance(self.inner, Monitored) else {}
+        return {**inner, "force_target": Monitor(self.force_target, Signals(names, funits),
                                         "force target of each force-controlled DOF"),
                 "force_command": Monitor(self.force_command, Signals(names, units),
                                          "displacement target the force loop gave each force-controlled DOF")}

@@ -138,6 +138,7 @@ class PhysicalLBCB(PlatformPlant):
         self.mount = mount = MountParams() if mount is None else mount
         check_mount(mount, specimen)
         self.series_stiffness = np.array(mount.series_stiffness)   # per Cartesian DOF, inf where rigid
+        self.train_stiffness = np.array([a.train_stiffness_kN_mm for a in hyd.actuators])   # LoadTrainCompliant
 
         valve, sup = hyd.valve, hyd.supply
         pt = sup.return_pressure_psi * PSI

@@ -308,18 +308,36 @@ class BuiltFrame(NamedTuple):
     node: int
 
 
+def _eccentric_shares(xy: np.ndarray, plan_mm, eccentricity) -> np.ndarray:
+    """Each top node's mass over the mean, varying linearly across the plan so that the centre of mass sits
+    ``eccentricity`` (fractions of ``plan_mm``) from the nodes' centroid; all positive, mean 1."""
+    e = np.asarray(eccentricity, float) * np.asarray(plan_mm, float)
+    d = xy - xy.mean(axis=0)
+    var = (d**2).mean(axis=0)
+    coef = np.divide(e, var, out=np.zeros(2), where=var > 0)
+    share = 1.0 + d @ coef
+    if not np.all(share > 0):
+        raise ConfigError(f"frame mass eccentricity {np.asarray(eccentricity, float).tolist()} of the plan needs a "
+                          "negative mass at a node: the largest the grid allows is about "
+                          f"{(var / np.abs(d).max(axis=0) / np.asarray(plan_mm, float)).round(3).tolist()}")
+    return share
+
+
 def chapter7_frame(bays=(2, 2), bay_mm=(1000.0, 750.0), story_height_mm: float = 457.2,
                    column_diameter_mm: float = 31.75, beam_mm=(50.0, 100.0), E: float = 200.0, nu: float = 0.3,
                    node_mass: float | None = None, period_s: float = 0.5, rotary_radius_mm: float = 100.0,
-                   experimental=None) -> BuiltFrame:
+                   experimental=None, mass_eccentricity=(0.0, 0.0)) -> BuiltFrame:
     """The built-in one-story 3-D frame: (bays_x + 1) x (bays_y + 1) round rod columns of diameter
     ``column_diameter_mm`` and length ``story_height_mm`` (default the Chapter 7 rod), fixed at the base, joined at
     the top by solid rectangular beams ``beam_mm`` = (width, depth) along x and y; bays ``bay_mm`` (x, y) wide.
 
     Every top node has mass ``node_mass`` (kN s^2/mm) and rotary inertia m r^2 (``rotary_radius_mm``) about each
     axis; without ``node_mass`` the mass is the one that gives the first period ``period_s``. ``experimental`` is the
-    grid position (i along x, j along y) of the experimental column (default the centre one). Nodes: the bases
-    first (fixed), then the tops, each row along x.
+    grid position (i along x, j along y) of the experimental column (default the centre one).
+    ``mass_eccentricity`` = (e_x, e_y), fractions of the plan's length along x and y: the centre of mass moves that
+    far from the plan's centre (an accidental eccentricity, e.g. 0.05, as ASCE 7-16 Section 12.8.4.2 prescribes,
+    makes a symmetric plan twist), the top nodes' masses varying linearly across the plan, m_i = m (1 + a (x_i - x_bar)
+    + b (y_i - y_bar)), their total unchanged. Nodes: the bases first (fixed), then the tops, each row along x.
     """
     nx, ny = (int(b) for b in bays)
     if nx < 1 or ny < 1:
@@ -343,9 +361,10 @@ def chapter7_frame(bays=(2, 2), bay_mm=(1000.0, 750.0), story_height_mm: float =
             if j + 1 < gy:
                 elements.append(FrameElement(top, top + gx, beam, (0.0, 0.0, 1.0), f"beam y {i},{j}"))
     column = ey * gx + ex
+    share = _eccentric_shares(np.array(grid, float), (nx * bay_mm[0], ny * bay_mm[1]), mass_eccentricity)
 
     def build(m: float) -> Frame3D:
-        mass = np.r_[np.zeros(n), np.full(n, m)]
+        mass = np.r_[np.zeros(n), m * share]
         inertia = np.outer(mass * float(rotary_radius_mm) ** 2, np.ones(3))
         return Frame3D(np.array(coords), elements, tuple(range(n)), mass, inertia,
                        name=f"one-story 3-D frame, {nx} x {ny} bays")
