@@ -152,9 +152,9 @@ def test_a_force_target_beyond_the_rig_is_refused_before_the_run(tmp_path):
 def test_the_six_dof_frame_drives_every_dof_and_ff_fb_tracks_better(tmp_path):
     """examples/column_6dof.toml: the 3-D frame (slender beams, a 10 % mass eccentricity) drives all six DOFs of the
     column's top (two ground components), uz in force control; ff+fb with the load trains' deformation corrected
-    against no compensation (the same correction). Measured (20 s): NPAE u_x 4.02 % vs 18.9 %, u_y 4.51 % vs
-    20.6 % (ratios 0.21, 0.22), r_x 10.2 % vs 17.7 %, r_y 5.85 % vs 17.6 %, r_z 27.0 % vs 40.5 % (0.58, 0.33,
-    0.67: the rotations' errors are at the string pots' noise, 2e-4 rad at its peak; the issue's 1/5 is not met
+    against no compensation (the same correction). Measured (20 s): NPAE u_x 4.02 % vs 19.3 %, u_y 4.42 % vs
+    21.4 % (ratios 0.21, 0.21), r_x 10.2 % vs 19.1 %, r_y 5.85 % vs 17.5 %, r_z 27.0 % vs 40.8 % (0.53, 0.33,
+    0.66: the rotations' errors are at the string pots' noise, 2e-4 rad at its peak; the issue's 1/5 is not met
     there), uz force error RMS 0.018 kN."""
     outs = {}
     for mode in ("ff+fb", "none"):

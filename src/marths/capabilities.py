@@ -7,6 +7,9 @@ loop and the assembly check once, ``isinstance(block, P)``, never by probing att
 * :class:`SeriesCompliant`: a virtual plant with a spring in series between its platform and its specimen (added
   compliance), what the compliance strategy of the force DOFs defaults its spring to. Built-in: the physical LBCB
   with ``[plant.physical] series_stiffness``.
+* :class:`ModelForces`: a numerical substructure that holds force-controlled interface DOFs as supports and says
+  what force it asks of the specimen there (``[force] source = "model"``). Built-in:
+  :class:`~marths.substructure.hybrid.NumericalSubstructure` of a linear model.
 * :class:`LoadTrainCompliant`: a plant whose actuators reach the platform through load trains of known stiffness
   (the elastic deformation of the loading assembly that the inner loops do not see), what the deformation
   correction defaults to. Built-in: the physical LBCB.
@@ -42,3 +45,11 @@ class LoadTrainCompliant(Protocol):
     physical LBCB."""
 
     train_stiffness: np.ndarray
+
+
+@runtime_checkable
+class ModelForces(Protocol):
+    """``model_force``: one entry per setup DOF, the force the numerical substructure asks of the specimen at a DOF it
+    holds (updated in place by each step; NaN where it asks none)."""
+
+    model_force: np.ndarray

@@ -329,11 +329,32 @@ def _single_rate(cfg: dict, dt: float, setup, ground=None):
     if st["model"] == "opensees":
         return _opensees(cfg, dt, setup)
     model = numerical_part(cfg)
+    model, interface, held = _held_force_dofs(cfg, model, interface, setup)
     try:
         return NumericalSubstructure(model, st["integrator"], dt, dofs=setup.dofs, forces=setup.forces,
-                                     interface=interface, ground=ground, **integrator_params(cfg))
+                                     interface=interface, ground=ground, held=held, **integrator_params(cfg))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"structure.integrator = '{st['integrator']}': {exc}") from None
+
+
+def _held_force_dofs(cfg: dict, model, interface, setup):
+    """(model, interface, held) with the force-controlled DOFs of the interface held by the model as supports
+    (:mod:`marths.substructure.held`); as given when none of them is an interface DOF."""
+    from ..substructure.held import hold_dofs
+
+    names = list(interface) if interface is not None else list(setup.dofs.names[:len(model.interface_dofs)])
+    force = [d for d in cfg["force"]["dofs"] if d in names]
+    if not force:
+        return model, interface, None
+    n_if = len(model.interface_dofs)
+    if interface is None and not np.array_equal(np.asarray(model.T)[:, :len(setup.dofs)], np.eye(n_if,
+                                                                                               len(setup.dofs))):
+        raise ConfigError(f"force.dofs {force}: the model maps its interface to the setup through a Cartesian map; "
+                          "name the setup DOF of each interface DOF (structure.interface) to hold force DOFs")
+    held = [int(model.interface_dofs[names.index(d)]) for d in force]
+    reduced, reaction = hold_dofs(model, held)
+    kept = [d for d in names if d not in force]
+    return reduced, kept, ([setup.dofs.names.index(d) for d in force], reaction)
 
 
 def _opensees(cfg: dict, dt: float, setup):

@@ -116,12 +116,14 @@ def _force_step(k, target, f, r, iF, iD, Ft, dFt, rF, Kinv, Kff, g, theta, P, hi
 class ForceLoop:
     """The compensator ``inner`` with the DOFs ``force_dofs`` (indices into ``setup.dofs``) in force control
     (module docstring). ``schedule`` (steps, n_force): the force target of every step of the test (held at its last
-    row after it); ``stiffness`` (n_force, n_dof): the initial Cartesian stiffness rows of the force DOFs (force units
-    per DOF unit); ``setup.f`` is read live (the measured restoring forces). ``ramp_steps``: the steps of the ramp-in
+    row after it), to which ``model_force`` (an array per setup DOF the substructure updates, or None) adds its
+    entries at the force DOFs; ``stiffness`` (n_force, n_dof): the initial Cartesian stiffness rows of the force
+    DOFs (force units per DOF unit); ``setup.f`` is read live (the measured restoring forces). ``ramp_steps``: the steps of the ramp-in
     and hold before the earthquake (the force error is not an interlock there). Limits per force DOF: displacement
     (DOF units), velocity (DOF units/s), force error (force units)."""
 
-    def __init__(self, inner, setup, force_dofs, schedule, stiffness, dt, *, gain=0.5, coupling="rls",
+    def __init__(self, inner, setup, force_dofs, schedule, stiffness, dt, *, model_force=None, gain=0.5,
+                 coupling="rls",
                  forgetting=0.95, coupling_delay=1, displacement_limit=1.0, velocity_limit=10.0, error_limit=None,
                  ramp_steps=0, strategy="outer-loop", filter_hz=None):
         self.inner, self.setup, self.dt = inner, setup, float(dt)
@@ -146,6 +148,8 @@ class ForceLoop:
         peak = np.max(np.abs(self.schedule), axis=0) if len(self.schedule) else np.zeros(nF)
         self.lim_e = _vec(error_limit, nF) if error_limit is not None else np.maximum(0.5 * peak, 1e-9)
         self.ramp_steps = int(ramp_steps)
+        self.model_force = model_force          # None, or the substructure's demand per setup DOF (read live)
+        self._row = np.zeros(nF)
         # the force DOFs' displacement targets smoothed by two first-order stages (a compensator with an inverse
         # model differentiates them: the load cell's noise through a soft k_hat would reach the actuators)
         self.a_f = 1.0 - np.exp(-2.0 * np.pi * float(filter_hz) * self.dt) if filter_hz else 1.0
@@ -182,6 +186,9 @@ class ForceLoop:
     def step(self, target: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
         k, sch = self.k, self.schedule
         row = sch[k] if k < len(sch) else sch[-1]
+        if self.model_force is not None:        # [force] source = "model": the test's target plus the model's demand
+            np.add(row, self.model_force[self.iF], out=self._row)
+            row = self._row
         np.subtract(row, self.Ft, out=self.dFt)
         self.Ft[:] = row
         code = _force_step(k, target, self.setup.f, self.r, self.iF, self.iD, self.Ft, self.dFt, self.rF, self.Kinv,

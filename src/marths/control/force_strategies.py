@@ -31,6 +31,9 @@ FORCE_KEYS = {
     "target": Key("any", 0.0, "force target per force DOF, in the setup's force units (kN; kN mm for moments) and "
                   "sign (the force the platform applies to the specimen: +fz compresses the Chapter 7 column): one "
                   "number or one per force DOF"),
+    "source": Key("str", "test", "where the force targets come from: test (target or history alone) or model "
+                  "(plus the force the numerical substructure asks of the specimen at the DOF it holds there: the "
+                  "modelled column's axial force, the overturning; docs/mixed_mode.md)", choices=("test", "model")),
     "ramp_s": Key("float", 2.0, "the force targets ramp in from zero over this time before the earthquake, s", 0.0,
                   600.0),
     "hold_s": Key("float", 1.0, "then are held this long before the earthquake starts, s", 0.0, 600.0),
@@ -179,6 +182,21 @@ def _stiffness_rows(opts: dict, ctx, iF: np.ndarray) -> np.ndarray:
     return np.asarray(ctx.plant.K, float)[iF, :]
 
 
+def _model_force(cfg: dict, ctx, iF: np.ndarray):
+    """``[force] source = "model"``: the substructure's ``model_force`` (read live), else None."""
+    from ..capabilities import ModelForces
+
+    if cfg["force"]["source"] != "model":
+        return None
+    sub = ctx.substructure
+    names = [ctx.setup.dofs.names[int(i)] for i in iF]
+    if not isinstance(sub, ModelForces) or np.any(np.isnan(np.asarray(sub.model_force)[iF])):
+        raise ConfigError(f"force.source = 'model': the numerical substructure does not hold the force DOFs {names} "
+                          "(they must be interface DOFs of a linear built-in model, structure.interface, stepped by "
+                          "marths at the loop's rate)")
+    return sub.model_force
+
+
 def _loop(opts: dict, ctx, rows: np.ndarray, strategy: str) -> ForceLoop:
     cfg, dt = ctx.config, ctx.dt
     fc = cfg["force"]
@@ -194,7 +212,8 @@ def _loop(opts: dict, ctx, rows: np.ndarray, strategy: str) -> ForceLoop:
     lim_v = _positive(fc["velocity_limit"], names, "force.velocity_limit", finite=False)
     lim_e = None if fc["error_limit"] is None else _positive(fc["error_limit"], names, "force.error_limit",
                                                               finite=False)
-    return ForceLoop(ctx.compensator, ctx.setup, iF, schedule, rows, dt, gain=opts["gain"],
+    return ForceLoop(ctx.compensator, ctx.setup, iF, schedule, rows, dt, model_force=_model_force(cfg, ctx, iF),
+                     gain=opts["gain"],
                      coupling=opts["coupling"], forgetting=opts["forgetting"], coupling_delay=opts["coupling_delay"],
                      displacement_limit=lim_u, velocity_limit=lim_v, error_limit=lim_e, ramp_steps=n_pre,
                      strategy=strategy, filter_hz=opts["filter_hz"])

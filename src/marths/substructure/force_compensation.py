@@ -40,13 +40,14 @@ import numpy as np
 from ..blocks import (Closing, Driven, Ending, GroundAware, Kinded, Modeled, ModelLogging, MultiRate, Named, Signals,
                       Starting, Stepped)
 from ..control.adaptive_mimo import _biquad_chain
+from ..capabilities import ModelForces
 from .inertia import InertiaLog
 
 
 #: the optional capabilities a wrapper takes from its inner, once (each protocol's one member, fixed when built)
 _COPIED = ((Named, "name"), (Kinded, "kind"), (Stepped, "dt"), (Driven, "driven"), (MultiRate, "multirate"),
            (GroundAware, "set_ground"), (Starting, "start"), (Closing, "close"), (Modeled, "model"),
-           (ModelLogging, "model_log"))
+           (ModelLogging, "model_log"), (ModelForces, "model_force"))
 
 
 class ForceCompensated:

@@ -68,11 +68,16 @@ class NumericalSubstructure:
     forces : the setup's forces (``setup.forces``); default ``f_<dof>`` without units
     interface : setup DOF (name or index) driven by each interface DOF of the model (default: the first ones)
     ground : names/units of the ground components (default ``ag_x`` ... in mm/s^2, one per column of the model's iota)
+    held : (setup DOF indices, :class:`~marths.substructure.held.HeldReaction`) of DOFs the model holds as supports
+        (force-controlled interface DOFs, :mod:`marths.substructure.held`): ``model_force`` (one entry per setup DOF,
+        NaN where the model asks none) carries the force the model asks of the specimen there after each step
+        (:class:`~marths.capabilities.ModelForces`)
     **params : the scheme's parameters (``rho_inf``, ``alpha``, ``iterations``, ``k_exp``, ``storage``, ...)
     """
 
     def __init__(self, model: StructuralModel, integrator_name: str, dt: float, *, dofs: Signals,
-                 forces: Signals | None = None, interface=None, ground: Signals | None = None, **params):
+                 forces: Signals | None = None, interface=None, ground: Signals | None = None, held=None,
+                 **params):
         self.model = model
         self.dt = float(dt)
         self.integrator: Integrator = make_integrator(integrator_name, model, dt, **params)
@@ -101,6 +106,10 @@ class NumericalSubstructure:
         self._sel = np.argmax(T, axis=1) if sel else None
         self._TT = np.ascontiguousarray(T.T)
         self._f_if = np.zeros(T.shape[0])
+        self.model_force = np.full(len(dofs), np.nan)
+        self._held = None if held is None else (np.asarray(held[0], np.int64), held[1])
+        if self._held is not None:
+            self._fp = np.zeros(len(self._held[0]))
         self.reset()
 
     @property
@@ -115,6 +124,8 @@ class NumericalSubstructure:
         self.integrator.reset()
         self.target[:] = 0.0
         self.state[:] = 0.0
+        if self._held is not None:
+            self.model_force[self._held[0]] = 0.0
 
     def interface_force(self, f: np.ndarray) -> np.ndarray:
         """f_if = T f (eq. 2.9 brought to the interface DOFs)."""
@@ -139,3 +150,6 @@ class NumericalSubstructure:
             np.dot(self._TT, u[self.idx], out=self.target)
         self.state[:n] = u
         self.state[n:] = integ.v
+        if self._held is not None:
+            idx, reaction = self._held
+            self.model_force[idx] = reaction.force(u, integ.v, ag_next, self._fp)
