@@ -43,7 +43,7 @@ from ..errors import ConfigError, InterlockError
 from .clock import FreeClock, WallClock, timing_summary
 from .kernels import check_readings, ramp_step
 from .policy import MIXED_MODE_INTERLOCKS, ExecutivePolicy, policy_from_config  # noqa: F401
-from .shield import PROC, shield_cpus, unshield_cpus
+from .shield import PROC, allowed_cpus, shield_cpus, unshield_cpus
 from .states import (ABORT, ABORTED, ACTION_NAMES, ACTIONS, ARMED, CONTINUE, FINISHED, FORCE, HOLD, HOLDING, IDLE,
                      KERNEL_INTERLOCKS, RAMP_IN, RAMP_OUT, RUNNING, STATE_NAMES, STUCK, TRACKING, VELOCITY)
 
@@ -314,7 +314,7 @@ class SignalHandlers:
             return self
         handlers = {signal.SIGINT: lambda s, f: self.ex.abort("interrupted by the user (Ctrl-C)"),
                     signal.SIGTERM: lambda s, f: self.ex.abort("terminated (SIGTERM)")}
-        if hasattr(signal, "SIGUSR1"):
+        if os.name == "posix":                 # SIGUSR1/SIGUSR2 exist there
             handlers[signal.SIGUSR1] = lambda s, f: self.ex.hold("operator hold (SIGUSR1)")
             handlers[signal.SIGUSR2] = lambda s, f: self.ex.resume()
         for sig, h in handlers.items():
@@ -411,7 +411,7 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=No
             os.sched_setaffinity(0, {int(cpu)})
         except (OSError, AttributeError, ValueError) as exc:
             refuse("cpu", cpu, f"CPU affinity refused ({exc}); allowed CPUs: "
-                   f"{sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else '?'}")
+                   f"{allowed_cpus() or '?'}")
     if priority is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
@@ -441,8 +441,8 @@ def apply_realtime(cpu=None, priority=None, lock_memory=False, cpu_latency_us=No
         except OSError as exc:
             refuse("cpu_latency_us", f"{cpu_latency_us:g}", f"the CPU latency request was refused ({exc}): it needs "
                    f"write access to {CPU_LATENCY_DEVICE} (root)")
-    if shield and snap is not None and hasattr(os, "sched_getaffinity"):
-        mine = set(os.sched_getaffinity(0))
+    if shield and snap is not None and allowed_cpus():
+        mine = set(allowed_cpus())
         shield_, refused = shield_cpus(mine)
         snap["shield"] = shield_
         moved = shield_["moved"]

@@ -26,7 +26,6 @@ are in :mod:`marths.loop.channels` (re-exported here).
 from __future__ import annotations
 
 import gc
-import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -265,8 +264,8 @@ class HybridLoop:
         snap = exe.realtime_snapshot()
         notes = exe.apply_realtime(**{k: v for k, v in self.realtime.items() if k != "spin_us"}, snap=snap)
         keep_off = self.capabilities.keep_off
-        if keep_off is not None and hasattr(os, "sched_getaffinity"):
-            keep_off(os.sched_getaffinity(0))       # the live view's processes leave the loop's CPU to it
+        if keep_off is not None and exe.allowed_cpus():
+            keep_off(set(exe.allowed_cpus()))           # the live view's processes leave the loop's CPU to it
         return snap, notes
 
     def _steps(self, body: StepBody) -> int:

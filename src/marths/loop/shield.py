@@ -14,6 +14,15 @@ import time
 PROC = "/proc"
 
 
+def allowed_cpus() -> list[int]:
+    """The CPUs this process may run on (sorted), empty where the OS does not say (no ``sched_getaffinity``: not
+    Linux)."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:
+        return []
+
+
 def _stat(tid: int):
     """(parent pid, start time in clock ticks since boot) of a task, from /proc/TID/stat (fields 4 and 22); a task
     id is reused only by another task, with another start time. None when it is gone."""

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..loop.shield import allowed_cpus
 from .campaign_file import RUN_INDICES, VRTHS_PARAMS, Campaign, _benchmark_compensation
 from .campaign_plan import RunSpec, task
 
@@ -120,8 +121,7 @@ def _start_client(workers: int | None, scheduler: str | None, processes: bool, q
             raise ConfigError(f"--scheduler {scheduler}: no Dask scheduler answered ({type(exc).__name__}: "
                               f"{' '.join(str(exc).split())[:200]})") from None
         return client, None
-    n = workers if workers is not None else len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
-        else (os.cpu_count() or 1)
+    n = workers if workers is not None else len(allowed_cpus()) or (os.cpu_count() or 1)
     import importlib.util
 
     # the dashboard needs bokeh (a dependency of marths; without it, no dashboard and a line saying so)
@@ -144,7 +144,7 @@ def run_on_dask(c: Campaign, pending: list[RunSpec], runs_dir: Path, finish, *, 
     if own_client:
         client, cluster = _start_client(workers, scheduler, processes, quiet, timeout, dashboard)
     try:
-        nworkers = len(client.scheduler_info(n_workers=-1).get("workers", {})) if hasattr(client, "scheduler_info") else 0
+        nworkers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
     except TypeError:
         nworkers = len(client.scheduler_info().get("workers", {}))
     try:

@@ -21,8 +21,10 @@ from ..blocks import (CountsFkFailures, DeadlineFaults, Differentiable, Driven, 
 from ..config import load_config
 from ..errors import ConfigError
 from ..loop import HybridLoop
+from ..loop.shield import allowed_cpus
 from ..metrics import tracking_indices
 from ..metrics.stability import SPECIMEN_THRESHOLD
+from ..substructure.structural_model import StructuralModel
 
 
 @dataclass
@@ -163,8 +165,6 @@ def realtime_request(cfg: dict) -> dict | None:
     """What ``[loop]`` asks of the system: explicit keys are refused with a line when not permitted; ``realtime``
     alone asks for SCHED_FIFO 50, locked memory, the last CPU and CPUs kept out of idle states (a CPU latency of 0)
     where they are permitted (notes where not)."""
-    import os
-
     lp = cfg["loop"]
     explicit = {k: lp[k] for k in ("cpu", "priority") if lp[k] is not None}
     if lp["lock_memory"]:
@@ -180,7 +180,7 @@ def realtime_request(cfg: dict) -> dict | None:
     if explicit:
         return {**explicit, **extra, "strict": True}
     if lp["realtime"]:
-        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        cpus = allowed_cpus()
         return {"cpu": cpus[-1] if len(cpus) > 1 else None, "priority": 50, "lock_memory": True,
                 "cpu_latency_us": 0.0, "strict": False,
                 **extra, "spin_us": extra.get("spin_us", 0.6e6 * lp["dt"])}
@@ -456,10 +456,9 @@ def _energy(data, running, blocks: Blocks) -> dict:
                           "ratio; EEI (2.117-2.123): the unbalanced energy of the whole substructured model, "
                           "normalized by the same input energy, with its components E_I, E_K, E_D, E_S, E_E at the end of the record"}
     model = blocks.substructure.model if isinstance(blocks.substructure, Modeled) else None
-    M = getattr(model, "ground_mass", None)
-    iota = getattr(model, "iota_matrix", None)
-    if M is None or iota is None:
+    if not isinstance(model, StructuralModel):
         return out
+    M, iota = model.ground_mass, model.iota_matrix
     n = M.shape[0]
     state = np.asarray(data["substructure_state"])[running]
     ag = np.asarray(data["ground_accel"])[running]
@@ -478,12 +477,9 @@ def _energy(data, running, blocks: Blocks) -> dict:
 def _numerical_restoring(model, U: np.ndarray) -> np.ndarray | None:
     """The numerical substructure's restoring force r(u) along the displacement history ``U`` (samples, n):
     K u plus the law's element forces B^T f(B u), the law replayed from its virgin state on a clone (so the run's
-    own law is not touched). None for a model without a K."""
-    K = getattr(model, "K", None)
-    if K is None:
-        return None
-    R = U @ np.asarray(K, float).T
-    law = getattr(model, "law", None)
+    own law is not touched)."""
+    R = U @ np.asarray(model.K, float).T
+    law = model.law
     if law is None:
         return R
     B = model.B_matrix()
@@ -502,20 +498,20 @@ def _eei(data, running, model, p, state, n) -> dict:
     substructured model: input energy of the ground motion minus the kinetic, damping and strain energies of the
     numerical model and the work of the measured forces on the measured displacements (setup DOFs: by virtual work
     f^T y = (T f)^T u_if, the work fed into the model's interface DOFs). Numerical integration errors and tracking
-    errors both show in it; HSEM is its experimental part. Empty when the model has no M, C, K."""
-    M, C = getattr(model, "M", None), getattr(model, "C", None)
-    if M is None or state.shape[1] < 2 * n or "restoring_force" not in data or "measured" not in data:
+    errors both show in it; HSEM is its experimental part (``model``: a StructuralModel)."""
+    M, C = model.M, model.C
+    if state.shape[1] < 2 * n or "restoring_force" not in data or "measured" not in data:
         return {}
     U, V = state[:, :n], state[:, n:2 * n]
     R = _numerical_restoring(model, U)
     f = np.asarray(data["restoring_force"])[running]
     y = np.asarray(data["measured"])[running]
-    if R is None or f.shape != y.shape or not (np.all(np.isfinite(f)) and np.all(np.isfinite(y))):
+    if f.shape != y.shape or not (np.all(np.isfinite(f)) and np.all(np.isfinite(y))):
         return {}
     from ..metrics.assessment import eei
 
     try:
-        idx = eei(M, np.zeros_like(M) if C is None else C, U, V, R, p, r_meas=f, u_meas=y)
+        idx = eei(M, C, U, V, R, p, r_meas=f, u_meas=y)
     except ValueError:   # no input energy
         return {}
     last = {k: float(v[-1]) for k, v in idx.components.items()}

@@ -89,8 +89,7 @@ def joint_strokes(jointset, U: np.ndarray) -> np.ndarray:
 def _velocity_limits(platform) -> np.ndarray:
     """Actuator velocity capacities (mm/s, eq. 4.12): the platform's, else :data:`DEFAULT_VELOCITY_MM_S`."""
     n = platform.actuators.n
-    v = getattr(platform.actuators, "velocity", None)
-    v = np.full(n, np.inf) if v is None else np.asarray(v, dtype=float)
+    v = np.asarray(platform.actuators.velocity, dtype=float)      # inf where unknown (ActuatorSet)
     if v.shape != (n,):
         v = np.full(n, np.inf)
     return np.where(np.isfinite(v), v, DEFAULT_VELOCITY_MM_S)

@@ -20,7 +20,7 @@ __all__ = ["simulate"]
 
 
 def model_ground(model) -> int:
-    return int(getattr(model if isinstance(model, StructuralModel) else model.numerical, "n_ground", 1))
+    return int((model if isinstance(model, StructuralModel) else model.numerical).n_ground)
 
 
 def simulate(model, integrator: str, ag, dt: float, *, bound: float = 1e6, record: bool = True, progress=None,
