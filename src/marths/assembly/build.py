@@ -127,6 +127,6 @@ def build(config=None, overrides: dict | None = None, *, setup=None, plant=None,
         if isinstance(ctx.compensator, DeformationCorrection) and isinstance(compensator, ForceLoop):
             ctx.compensator.follow_forces(compensator.iF, compensator.force_target)
         info["force"] = {"dofs": list(cfg["force"]["dofs"]), "strategy": cfg["force"]["strategy"],
-                         "preload_s": n_pre * dt}
+                         "preload_s": n_pre * dt, **ctx.info.pop("force", {})}
     info = {"mode": mode, **ctx.info, **info}
     return Blocks(cfg, ctx.setup, plant, ctx.substructure, compensator, ag, record_name, info)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..blocks import HealthReporting, Monitor, Monitored, Named, Stepped
+from ..blocks import HealthReporting, Linear, Monitor, Monitored, Named, Stepped
 from ..errors import ConfigError
 
 
@@ -76,6 +76,12 @@ class DeformationCorrection:
         Kd[:, iF] = 0.0         # the force the force DOFs' displacements add elsewhere: left out (a small coupling)
         self.M = self.C @ Kd
 
+    def __new__(cls, inner, *args, **kwargs):
+        # around a linear compensator, the class that is linear too (Linear: lti())
+        if cls is DeformationCorrection and isinstance(inner, Linear):
+            cls = _LinearDeformationCorrection
+        return super().__new__(cls)
+
     def reset(self) -> None:
         self.inner.reset()
         self.correction[:] = 0.0
@@ -97,6 +103,24 @@ class DeformationCorrection:
         own = {"deformation_correction": Monitor(self.correction, self.dofs,
                                                  "elastic deformation of the loading assembly added to the target")}
         return {**(self.inner.monitors() if isinstance(self.inner, Monitored) else {}), **own}
+
+
+class _LinearDeformationCorrection(DeformationCorrection):
+    """A :class:`DeformationCorrection` around a :class:`~marths.blocks.Linear` compensator."""
+
+    def lti(self):
+        """The inner's system with its target inputs r taken as (I + M) r (the force targets' share, an input of
+        its own, left out), inputs [r; y]."""
+        import control  # design time only
+
+        sys = self.inner.lti()
+        n = len(self.dofs)
+        pre = np.eye(2 * n)
+        pre[:n, :n] += np.where(self.mask[:, None], self.M, 0.0)
+        gain = control.ss(np.zeros((0, 0)), np.zeros((0, 2 * n)), np.zeros((2 * n, 0)), pre, sys.dt)
+        out = control.series(gain, sys)
+        out.input_labels, out.output_labels = sys.input_labels, sys.output_labels
+        return out
 
 
 def deformation_correction(compensator, cfg: dict, setup, plant, force_dofs=()):

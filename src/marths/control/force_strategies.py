@@ -197,6 +197,18 @@ def _model_force(cfg: dict, ctx, iF: np.ndarray):
     return sub.model_force
 
 
+def _design_check(ctx, rows: np.ndarray, iF: np.ndarray, gain: float) -> None:
+    """The force loop closed around the compensator on the design model (:mod:`.force_design`), in
+    ``ctx.info["force"]`` (the record's ``info.design.force``), when the compensator is linear and was designed on
+    a plant model (ff, ff+fb, ff+hinf)."""
+    from ..blocks import Linear
+    from .force_design import design_check
+
+    if ctx.design_plant is None or not isinstance(ctx.compensator, Linear):
+        return
+    ctx.info["force"] = design_check(ctx.design_plant, ctx.compensator.lti(), rows, iF, gain)
+
+
 def _loop(opts: dict, ctx, rows: np.ndarray, strategy: str) -> ForceLoop:
     cfg, dt = ctx.config, ctx.dt
     fc = cfg["force"]
@@ -212,6 +224,7 @@ def _loop(opts: dict, ctx, rows: np.ndarray, strategy: str) -> ForceLoop:
     lim_v = _positive(fc["velocity_limit"], names, "force.velocity_limit", finite=False)
     lim_e = None if fc["error_limit"] is None else _positive(fc["error_limit"], names, "force.error_limit",
                                                               finite=False)
+    _design_check(ctx, rows, iF, opts["gain"])
     return ForceLoop(ctx.compensator, ctx.setup, iF, schedule, rows, dt, model_force=_model_force(cfg, ctx, iF),
                      gain=opts["gain"],
                      coupling=opts["coupling"], forgetting=opts["forgetting"], coupling_delay=opts["coupling_delay"],
