@@ -123,6 +123,17 @@ class _LinearDeformationCorrection(DeformationCorrection):
         return out
 
 
+def _given_or_declared(given, check, plant, capability, read, what: str, key: str) -> np.ndarray:
+    """``check(given)`` when the configuration gives the value, else the plant's (``read(plant)`` when it is a
+    ``capability``), else one line naming the key."""
+    if given is not None:
+        return check(np.asarray(given, float))
+    if isinstance(plant, capability):
+        return np.asarray(read(plant), float)
+    raise ConfigError(f"compensation.deformation = 'load-train': the plant does not declare {what}; give "
+                      f"compensation.{key}")
+
+
 def deformation_correction(compensator, cfg: dict, setup, plant, force_dofs=()):
     """``compensator`` wrapped as ``[compensation] deformation`` asks ("none": returned as it is)."""
     from ..blocks import SpecimenStiffness
@@ -131,28 +142,25 @@ def deformation_correction(compensator, cfg: dict, setup, plant, force_dofs=()):
     cm = cfg["compensation"]
     if cm["deformation"] == "none":
         return compensator
-    n = len(setup.dofs)
-    if cm["train_stiffness"] is not None:
-        k = np.asarray(cm["train_stiffness"], float).ravel()
-        n_act = len(setup.actuators)
+    n, n_act = len(setup.dofs), len(setup.actuators)
+
+    def trains(k):
+        k = k.ravel()
         if k.size not in (1, n_act) or not np.all(np.isfinite(k)) or not np.all(k > 0):
             raise ConfigError(f"compensation.train_stiffness: {k.tolist()} -- give one finite stiffness > 0 or one "
                               f"per actuator ({n_act}), force units per actuator unit")
-    elif isinstance(plant, LoadTrainCompliant):
-        k = np.asarray(plant.train_stiffness, float)
-    else:
-        raise ConfigError("compensation.deformation = 'load-train': the plant does not declare its load trains' "
-                          "stiffness; give compensation.train_stiffness (one per actuator)")
-    if cm["specimen_stiffness"] is not None:
-        K = np.asarray(cm["specimen_stiffness"], float)
+        return k
+
+    def specimen(K):
         if K.shape != (n, n) or not np.all(np.isfinite(K)):
             raise ConfigError(f"compensation.specimen_stiffness is {'x'.join(map(str, K.shape))}, the setup has "
                               f"{n} DOFs: give an {n} x {n} matrix of finite numbers")
-    elif isinstance(plant, SpecimenStiffness):
-        K = np.asarray(plant.K, float)
-    else:
-        raise ConfigError("compensation.deformation = 'load-train': the plant does not declare its specimen's "
-                          "stiffness; give compensation.specimen_stiffness")
+        return K
+
+    k = _given_or_declared(cm["train_stiffness"], trains, plant, LoadTrainCompliant, lambda p: p.train_stiffness,
+                           "its load trains' stiffness", "train_stiffness (one per actuator)")
+    K = _given_or_declared(cm["specimen_stiffness"], specimen, plant, SpecimenStiffness, lambda p: p.K,
+                           "its specimen's stiffness", "specimen_stiffness")
     C = rig_compliance(setup.jacobian(np.zeros(n)), k)
     mask = np.ones(n, bool)
     mask[np.asarray(list(force_dofs), np.int64)] = False
