@@ -317,9 +317,10 @@ def _eccentric_shares(xy: np.ndarray, plan_mm, eccentricity) -> np.ndarray:
     coef = np.divide(e, var, out=np.zeros(2), where=var > 0)
     share = 1.0 + d @ coef
     if not np.all(share > 0):
-        raise ConfigError(f"frame mass eccentricity {np.asarray(eccentricity, float).tolist()} of the plan needs a "
-                          "negative mass at a node: the largest the grid allows is about "
-                          f"{(var / np.abs(d).max(axis=0) / np.asarray(plan_mm, float)).round(3).tolist()}")
+        raise ConfigError(f"structure.frame3d.mass_eccentricity = {np.asarray(eccentricity, float).tolist()} needs "
+                          "a negative mass at a node of the plan: each alone may be at most about "
+                          f"{(var / np.abs(d).max(axis=0) / np.asarray(plan_mm, float)).round(3).tolist()}, "
+                          "together less")
     return share
 
 
