@@ -286,3 +286,22 @@ def test_the_example_campaigns_plan_their_runs():
     assert len(plan(robust)) == 3 * 3 * 50
     vr = load_campaign(ROOT / "examples" / "campaigns" / "campaign_vrths.toml")
     assert len(plan(vr)) == 20 * len(vr.grid["compensation.mode"])
+
+
+def test_an_axis_in_the_sub_table_spelling_names_the_same_key(tmp_path):
+    """`"structure.sdof.f_n_hz"` (as a run file writes `[structure.sdof] f_n_hz`) and the old flat
+    `"structure.f_n_hz"` give the runs the same configuration; the results keep the spelling of the file."""
+    from marths.procedures.campaign_plan import task
+
+    base = Path(__file__).resolve().parents[1] / "examples" / "lbcb_chapter7.toml"
+    cfgs = {}
+    for axis in ("structure.sdof.f_n_hz", "structure.f_n_hz"):
+        text = f'[campaign]\nbase = "{base.as_posix()}"\nseed = 1\n[grid]\n"{axis}" = [2.0, 2.4]\n'
+        path = tmp_path / f"{axis.count('.')}.toml"
+        path.write_text(text)
+        c = load_campaign(path)
+        runs = plan(c)
+        assert [r.params[axis] for r in runs] == [2.0, 2.4]
+        cfgs[axis] = [task(c, r, tmp_path)["config"]["structure"] for r in runs]
+    assert [s["f_n_hz"] for s in cfgs["structure.sdof.f_n_hz"]] == [2.0, 2.4]
+    assert cfgs["structure.sdof.f_n_hz"] == cfgs["structure.f_n_hz"]

@@ -89,6 +89,18 @@ def block_keys(section: str, name: str) -> dict[str, tuple[str, str]] | None:
     return None
 
 
+def memory_path(key: str) -> list[str]:
+    """A dotted key as the configuration holds it in memory: ``section.block.key`` of a block's sub-table in this
+    dialect (``structure.sdof.f_n_hz``, ``plant.identified.sensor_mm``) becomes where the key is kept
+    (``structure.f_n_hz``, ``noise.sensor_mm``); anything else is split as it is."""
+    parts = key.split(".")
+    if len(parts) >= 3:
+        found = (block_keys(parts[0], parts[1]) or {}).get(".".join(parts[2:]))
+        if found is not None:
+            return [found[0], found[1]]
+    return parts
+
+
 def blocks(section: str) -> list[str]:
     """The blocks of ``section`` that have a sub-table here."""
     return [b for (sec, _), group in GROUPS.items() if sec == section for b in group]

@@ -211,7 +211,9 @@ def _check_axis(kind: str, base: dict, key: str, where: str) -> None:
     from .. import registry
     from ..config import BLOCK_SECTIONS, SCHEMA
 
-    parts = key.split(".")
+    from ..config_dialect import memory_path
+
+    parts = memory_path(key)
     sec = parts[0]
     if sec not in SCHEMA or sec == "output":
         raise ConfigError(f"{where}unknown axis '{key}': '{sec}' is not a configuration section (allowed: "
@@ -236,7 +238,9 @@ def _nominal(kind: str, base: dict, key: str):
         return NOMINAL[key[10:]]
     if kind != "run":
         return base.get(_BENCH_AXES.get(key, key.split(".", 1)[-1]))
-    parts = key.split(".")
+    from ..config_dialect import memory_path
+
+    parts = memory_path(key)
     if len(parts) == 2:
         return base[parts[0]].get(parts[1])
     from ..config import options

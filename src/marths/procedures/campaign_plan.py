@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config_dialect import memory_path
 from .campaign_file import _BENCH_AXES, VRTHS_PARAMS, Campaign, _deep_merge, _nominal
 
 
@@ -140,7 +141,7 @@ def task(c: Campaign, r: RunSpec, runs_dir: Path) -> dict:
     if c.kind == "run":
         over: dict = {}
         for key, v in r.params.items():
-            parts = key.split(".")
+            parts = memory_path(key)          # [structure.sdof] f_n_hz is kept as structure.f_n_hz
             node = over
             for p in parts[:-1]:
                 node = node.setdefault(p, {})
