@@ -1,8 +1,9 @@
 """Small compiled kernels shared by the blocks' run-time code (numba, no allocation).
 
 :func:`ss_output` and :func:`ss_advance` are the one run-time discrete state-space kernel (y = C x + D w;
-x <- A x + B w): the LTI compensator, the LQG feedback of ff+fb and the LTI plant step through them, each in its own
-order (output first for a compensator, state first for the plant's output after the step).
+x <- A x + B w): the LTI compensator, the LQG feedback of ff+fb, the LTI plant and the virtual LBCB's identified
+actuators step through them, each in its own order (output first for a compensator, state first for a plant's output
+after the step).
 """
 
 from __future__ import annotations

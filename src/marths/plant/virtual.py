@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from ..platform import Platform
+from ..kernels import ss_advance, ss_output
 from ..platform import kinematics as kin
 from .actuators import ActuatorModel
 from .base import PlatformPlant
@@ -65,22 +66,14 @@ def _measure(pose, q_act, a_act, b_act, a_s, b_s, L0_s, K, noise, sig, lvdt, sen
 
 
 @njit(cache=True)
-def _advance(q_cmd, Ad, Bd, Cd, xa, q_act, lengths, L0_act, a_act, b_act, pose, J, q):
+def _advance(q_cmd, Ad, Bd, Cd, D0, xa, xn, q_act, lengths, L0_act, a_act, b_act, pose, J, q):
+    """Each actuator's identified model one step on (the shared state-space kernel: x <- A x + B q, then
+    stroke = C x), then the platform's pose from the strokes (forward kinematics)."""
     na = Ad.shape[0]
-    m = Ad.shape[1]
-    x_new = np.empty(m)
     for i in range(na):
-        for r in range(m):
-            acc = Bd[i, r] * q_cmd[i]
-            for c in range(m):
-                acc += Ad[i, r, c] * xa[i, c]
-            x_new[r] = acc
-        y = 0.0
-        for r in range(m):
-            xa[i, r] = x_new[r]
-            y += Cd[i, r] * x_new[r]
-        q_act[i] = y
-        lengths[i] = y + L0_act[i]
+        ss_advance(Ad[i], Bd[i], xa[i], q_cmd[i:i + 1], xn)
+        ss_output(Cd[i], D0, xa[i], q_cmd[i:i + 1], q_act[i:i + 1])
+        lengths[i] = q_act[i] + L0_act[i]
     return kin.forward_kinematics(lengths, a_act, b_act, pose, 1e-10, 6, J, q)
 
 
@@ -118,13 +111,15 @@ class VirtualLBCB(PlatformPlant):
         order = max(d[0].shape[0] for d in disc)
         na = platform.actuators.n
         self._Ad = np.zeros((na, order, order))
-        self._Bd = np.zeros((na, order))
-        self._Cd = np.zeros((na, order))
+        self._Bd = np.zeros((na, order, 1))
+        self._Cd = np.zeros((na, 1, order))
+        self._D0 = np.zeros((1, 0))              # strictly proper: no direct feedthrough
+        self._xn = np.zeros(order)
         for i, (A, B, C, D) in enumerate(disc):
             if D != 0.0:
                 raise ValueError(f"actuator {actuators[i].name}: a direct feedthrough is not supported")
             k = A.shape[0]
-            self._Ad[i, :k, :k], self._Bd[i, :k], self._Cd[i, :k] = A, B, C
+            self._Ad[i, :k, :k], self._Bd[i, :k, 0], self._Cd[i, 0, :k] = A, B, C
         self._a_act, self._b_act = platform.actuators.a, platform.actuators.b
         self._a_s, self._b_s = platform.sensors.a, platform.sensors.b
         self._L0_act = platform.actuators.home_lengths
@@ -176,8 +171,8 @@ class VirtualLBCB(PlatformPlant):
 
     def step(self, q_cmd: np.ndarray) -> None:
         """Apply the stroke commands for one sample, advance dt, take the next measurement."""
-        it = _advance(q_cmd, self._Ad, self._Bd, self._Cd, self._xa, self.strokes, self._lengths, self._L0_act,
-                      self._a_act, self._b_act, self.pose, self._J, self._q)
+        it = _advance(q_cmd, self._Ad, self._Bd, self._Cd, self._D0, self._xa, self._xn, self.strokes, self._lengths,
+                      self._L0_act, self._a_act, self._b_act, self.pose, self._J, self._q)
         if it < 0:
             self.fk_failures += 1
         self._take_measurement()
