@@ -329,10 +329,15 @@ def _single_rate(cfg: dict, dt: float, setup, ground=None):
     if st["model"] == "opensees":
         return _opensees(cfg, dt, setup)
     model = numerical_part(cfg)
+    n_if = len(model.interface_dofs)
     model, interface, held = _held_force_dofs(cfg, model, interface, setup)
+    params = integrator_params(cfg)
+    if held is not None and "k_exp" in params:       # the force predictor's K^E at the interface DOFs kept
+        kept = [i for i, d in enumerate(st["interface"] or setup.dofs.names[:n_if]) if d in interface]
+        params["k_exp"] = np.asarray(params["k_exp"], float)[np.ix_(kept, kept)]
     try:
         return NumericalSubstructure(model, st["integrator"], dt, dofs=setup.dofs, forces=setup.forces,
-                                     interface=interface, ground=ground, held=held, **integrator_params(cfg))
+                                     interface=interface, ground=ground, held=held, **params)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"structure.integrator = '{st['integrator']}': {exc}") from None
 

@@ -118,14 +118,13 @@ class ForceLoop:
     (module docstring). ``schedule`` (steps, n_force): the force target of every step of the test (held at its last
     row after it), to which ``model_force`` (an array per setup DOF the substructure updates, or None) adds its
     entries at the force DOFs; ``stiffness`` (n_force, n_dof): the initial Cartesian stiffness rows of the force
-    DOFs (force units per DOF unit); ``setup.f`` is read live (the measured restoring forces). ``ramp_steps``: the steps of the ramp-in
-    and hold before the earthquake (the force error is not an interlock there). Limits per force DOF: displacement
-    (DOF units), velocity (DOF units/s), force error (force units)."""
+    DOFs (force units per DOF unit); ``setup.f`` is read live (the measured restoring forces). ``ramp_steps``: the
+    steps of the ramp-in and hold before the earthquake (the force error is not an interlock there). Limits per force
+    DOF: displacement (DOF units), velocity (DOF units/s), force error (force units)."""
 
     def __init__(self, inner, setup, force_dofs, schedule, stiffness, dt, *, model_force=None, gain=0.5,
-                 coupling="rls",
-                 forgetting=0.95, coupling_delay=1, displacement_limit=1.0, velocity_limit=10.0, error_limit=None,
-                 ramp_steps=0, strategy="outer-loop", filter_hz=None):
+                 coupling="rls", forgetting=0.95, coupling_delay=1, displacement_limit=1.0, velocity_limit=10.0,
+                 error_limit=None, ramp_steps=0, strategy="outer-loop", filter_hz=None):
         self.inner, self.setup, self.dt = inner, setup, float(dt)
         self.dofs = inner.dofs
         self.name = f"{_name(inner)}+force:{strategy}"

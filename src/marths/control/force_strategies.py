@@ -226,8 +226,7 @@ def _loop(opts: dict, ctx, rows: np.ndarray, strategy: str) -> ForceLoop:
                                                               finite=False)
     _design_check(ctx, rows, iF, opts["gain"])
     return ForceLoop(ctx.compensator, ctx.setup, iF, schedule, rows, dt, model_force=_model_force(cfg, ctx, iF),
-                     gain=opts["gain"],
-                     coupling=opts["coupling"], forgetting=opts["forgetting"], coupling_delay=opts["coupling_delay"],
+                     gain=opts["gain"], coupling=opts["coupling"], forgetting=opts["forgetting"], coupling_delay=opts["coupling_delay"],
                      displacement_limit=lim_u, velocity_limit=lim_v, error_limit=lim_e, ramp_steps=n_pre,
                      strategy=strategy, filter_hz=opts["filter_hz"])
 

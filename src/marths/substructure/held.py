@@ -58,6 +58,9 @@ def hold_dofs(model: StructuralModel, held: list[int]) -> tuple[StructuralModel,
                           "linear one")
     n = model.n_dof
     keep = [i for i in range(n) if i not in set(held)]
+    if not keep:
+        raise ConfigError(f"force DOFs on {model.name}: every DOF of the model would be held (a force-controlled "
+                          "DOF is a support of the model; the model needs a DOF of its own)")
     M, K, C = (np.asarray(A, float) for A in (model.M, model.K, model.C))
     if np.any(M[np.ix_(held, keep)] != 0):
         raise ConfigError(f"force DOFs on {model.name}: its mass matrix couples a held DOF to the others (only lumped "
