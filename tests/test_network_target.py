@@ -1,8 +1,8 @@
 """The real-time network target (docs/network.md): ``marths target`` serves a plant over UDP, ``marths run --plant
 network --target HOST:PORT`` drives it through the NetworkPlant behind the Plant contract.
 
-* The Chapter 7 test over the network is the in-process test: the same record to the last bit up to the first stale
-  sample, and NPAE/NRMSE within the spread of two noise seeds.
+* The Chapter 7 test over the network, unpaced (lock-step), is the in-process test to the last bit, beside busy
+  processes too, and through a target that drops and delays readings.
 * Dropped and delayed readings trip the stale-data interlock at the sample the fault injection predicts; the record
   says why and keeps its samples; the client's loss and lateness are the target's drops and delays.
 * Malformed datagrams (wrong version, wrong size, NaN) are refused by both sides with one line each, and the link goes
@@ -22,6 +22,7 @@ import signal
 import socket
 import struct
 import subprocess
+import sys
 import threading
 import time
 
@@ -41,7 +42,7 @@ def schema(command: str) -> dict:
     from importlib import resources
 
     return json.loads((resources.files("marths") / "schemas" / f"{command}.json").read_text())
-DURATION = 3.0          # s of El Centro (10 % PGA) in the comparison: keeps the whole file under 25 s
+DURATION = 2.0          # s of El Centro (10 % PGA) in the comparison: keeps the whole file under 30 s
 
 
 def _readline(stream, deadline: float) -> str:
@@ -100,51 +101,81 @@ def targets(tmp_path_factory):
 
 
 # ------------------------------------------------------------------------------------------ the Chapter 7 test
-def test_chapter7_over_the_network_is_the_in_process_test(targets, tmp_path):
-    inproc = {s: marths.run(overrides={"record": {"duration": DURATION}, "loop": {"seed": s}}, write=False)
-              for s in (0, 1)}
-    # a generous time-out: this test is about the numbers, not the timing (a stale sample would hold old readings)
+def _network_run(tmp_path, port, name):
+    p = run_marths("run", "net.toml", "--target", f"127.0.0.1:{port}", "--duration", str(DURATION), "--json", "-q",
+                   "--no-figures", "--name", name, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout)
+
+
+def test_chapter7_over_the_network_is_the_in_process_test_however_busy_the_machine(targets, tmp_path):
+    """Unpaced, the network plant works in lock-step: every reading awaited, nothing stale. The record is the
+    in-process test's to the last bit (float64 crosses the wire exactly; the target's plant is reset and stepped
+    exactly as the in-process one), and the same again beside two busy processes (issue 25: before, seven runs
+    beside busy processes gave NPAE 0.52 to 965 % with 6 to 900 stale samples)."""
+    inproc = marths.run(overrides={"record": {"duration": DURATION}}, write=False)
     (tmp_path / "net.toml").write_text("[plant.network]\ntimeout_ms = 20.0\n")
     port = targets["ports"]["plain"]
-    p = run_marths("run", "net.toml", "--target", f"127.0.0.1:{port}", "--duration", str(DURATION), "--json", "-q",
-                   "--no-figures", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr[-2000:]
-    d = json.loads(p.stdout)
+    d = _network_run(tmp_path, port, "quiet")
     jsonschema.validate(d, schema("run"))
     assert d["config"]["plant"] == "network" and "aborted" not in d
     net = d["plant_report"]
     assert net["target"] == f"127.0.0.1:{port}" and net["plant"] == "identified" and net["malformed"] == 0
-    assert net["sent"] == net["samples"] == d["samples"] and net["fresh"] + net["stale"] == net["samples"]
-
-    # the same record to the last bit up to the first stale sample (float64 crosses the wire exactly; the target's
-    # plant is reset and stepped exactly as the in-process one): an independent second run of the same test
+    assert net["lockstep"] is True and net["stale"] == 0 and net["fresh"] == net["samples"] == d["samples"]
     rec = read_run(tmp_path / d["output"])
-    data, ref = rec["data"], inproc[0].data
+    data, ref = rec["data"], inproc.data
     assert rec["info"]["executive"]["state"] == "finished"
-    stale = np.flatnonzero(data["network"][:, 1] > 0)
-    first = int(stale[0]) if stale.size else len(data["time"])
-    assert first > 0 and data["measured"].shape == ref["measured"].shape
-    for ch in ("measured", "actuator_command", "sensor_stroke", "load_cell"):
-        np.testing.assert_array_equal(data[ch][:first], ref[ch][:first], err_msg=ch)
-    # row 0 is the reset's reading (no round trip; status ok|reset), every later fresh one ok
+    assert data["measured"].shape == ref["measured"].shape
+    for ch in ("measured", "actuator_command", "sensor_stroke", "load_cell", "target"):
+        np.testing.assert_array_equal(data[ch], ref[ch], err_msg=ch)
+    # row 0 is the reset's reading (no round trip; status ok|reset), every later one ok
     assert data["network"][0, 2] == udp.ST_OK | udp.ST_RESET
-    assert np.all(np.isfinite(data["network"][1:first, 0])) and np.all(data["network"][1:first, 2] == udp.ST_OK)
+    assert np.all(np.isfinite(data["network"][1:, 0])) and np.all(data["network"][1:, 2] == udp.ST_OK)
+    assert d["metrics"]["ux"]["npae_pct"] == inproc.summary["metrics"]["ux"]["npae_pct"]
 
-    # NPAE / NRMSE within the noise of two seeds. Measured (3 s of El Centro 10 %, ff+fb, in process): seed 0 NPAE
-    # 0.50737 %, NRMSE 0.068090 %; seed 1 NPAE 0.51517 %, NRMSE 0.068618 % -> spread 0.0078 and 0.00053 points; the
-    # network run gave NPAE 0.5073711 %, NRMSE 0.0680644 % at the default 1 ms time-out with 2 late samples (of 3092)
-    # and the in-process figures exactly with none. Bound: three times the spread.
-    m0, m1 = inproc[0].summary["metrics"]["ux"], inproc[1].summary["metrics"]["ux"]
-    spread = {k: abs(m0[k] - m1[k]) for k in ("npae_pct", "nrmse_pct")}
-    assert spread["npae_pct"] > 1e-3 and spread["nrmse_pct"] > 1e-4       # the seeds do differ
-    for k in ("npae_pct", "nrmse_pct"):
-        assert abs(d["metrics"]["ux"][k] - m0[k]) <= 3.0 * spread[k], (k, d["metrics"]["ux"][k], m0[k], spread[k])
+    busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    try:            # the same test through the Python API, beside two busy processes
+        r2 = marths.run(overrides={"record": {"duration": DURATION}, "plant": {"model": "network", "network": {
+            "target": f"127.0.0.1:{port}", "timeout_ms": 20.0}}}, write=False)
+    finally:
+        for b in busy:
+            b.kill()
+            b.wait(timeout=10)
+    net2 = r2.summary["plant_report"]
+    assert net2["stale"] == 0 and net2["fresh"] == net2["samples"] == d["samples"]
+    for ch in ("measured", "actuator_command", "sensor_stroke", "load_cell", "target", "command"):
+        np.testing.assert_array_equal(r2.data[ch], data[ch], err_msg=ch)
+    assert r2.summary["metrics"]["ux"] == d["metrics"]["ux"]
+
+
+def test_lock_step_rides_through_dropped_and_delayed_readings(tmp_path):
+    """A target that drops half its readings and delays the others 2 ms from 0.2 s on: unpaced, each lost reading
+    is asked for again (the same seq; the target answers a repeated command without stepping its plant), and the
+    run is the in-process one to the last bit, with nothing stale."""
+    p, stream = start_target("--drop", "0.5", "--delay-ms", "2", "--faults-from", "0.2", "--fault-seed", "5",
+                             "--json", "-q", cwd=tmp_path, listen_on_stderr=True)
+    try:
+        port = port_of(p, stream)
+        (tmp_path / "net.toml").write_text("[record]\nduration = 0.5\n[plant.network]\ntimeout_ms = 3.0\n")
+        q = run_marths("run", "net.toml", "--target", f"127.0.0.1:{port}", "--json", "-q", "--no-figures", cwd=tmp_path)
+        assert q.returncode == 0, q.stderr[-2000:]
+        d = json.loads(q.stdout)
+    finally:
+        rc, out, _ = stop(p)
+    srv = json.loads(out)
+    net = d["plant_report"]
+    assert srv["dropped"] > 50 and srv["delayed"] > 50 and srv["repeated"] >= net["resent"] - srv["dropped"]
+    assert net["stale"] == 0 and net["fresh"] == net["samples"] == d["samples"] and net["resent"] >= srv["dropped"] / 2
+    ref = marths.run(overrides={"record": {"duration": 0.5}}, write=False)
+    rec = read_run(tmp_path / d["output"])
+    for ch in ("measured", "actuator_command", "load_cell"):
+        np.testing.assert_array_equal(rec["data"][ch], ref.data[ch], err_msg=ch)
 
 
 # --------------------------------------------------------------------------------- stale data trips the interlock
 def test_dropped_and_delayed_readings_hold_the_test_and_the_record_says_why(targets, tmp_path):
     (tmp_path / "fault.toml").write_text("[record]\nduration = 2.0\n[plant.network]\ntimeout_ms = 5.0\n"
-                                         "stale_limit = 10\n[executive]\nhold_timeout_s = 0.05\n")
+                                         "stale_limit = 10\nwait = \"deadline\"\n[executive]\nhold_timeout_s = 0.05\n")
     port = targets["ports"]["faulty"]
     p = run_marths("run", "fault.toml", "--target", f"127.0.0.1:{port}", "--json", "-q", "--no-figures", cwd=tmp_path)
     assert p.returncode == 2, p.stderr[-2000:]          # an aborted run, as marths run gives for any interlock

@@ -88,8 +88,12 @@ def network_plant(options, ctx):
         sub = BuildContext(cfg, ctx.dt, setup=ctx.setup, ground=ctx.ground)
         return make("plant", cfg, sub)
 
+    lp = ctx.config["loop"]
+    paced = bool(lp["pace"] or lp["realtime"])
+    lockstep = options["wait"] == "lockstep" or (options["wait"] == "auto" and not paced)
     return NetworkPlant(options["target"], options["timeout_ms"], options["stale_limit"],
-                        options["hello_timeout_s"], design_source=None if design == "none" else build_design_plant)
+                        options["hello_timeout_s"], design_source=None if design == "none" else build_design_plant,
+                        lockstep=lockstep, reply_timeout_s=options["reply_timeout_s"])
 
 
 def visa_daq_plant(options, ctx):

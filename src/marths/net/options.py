@@ -52,8 +52,13 @@ NETWORK_KEYS = {
                       lo_open=True, optional=True),
     "stale_limit": Key("int", 10, "consecutive stale samples (no fresh reading within the time-out) that trip the "
                        "stale-data interlock (interlocks.plant_health)", 1, 10**6),
-    "hello_timeout_s": Key("float", 2.0, "time to wait for the target's welcome, s (the hello is repeated every "
-                           "0.1 s)", 0.0, 60.0, lo_open=True),
+    "hello_timeout_s": Key("float", 60.0, "time to wait for the target's welcome, s (the hello is repeated every "
+                           "0.1 s; a target may still be compiling its kernels)", 0.0, 600.0, lo_open=True),
+    "wait": Key("str", "auto", "how a step waits for its reading: lockstep (every reading awaited, a lost one asked "
+                "for again, up to reply_timeout_s: nothing stale), deadline (at most timeout_ms, else the sample is "
+                "stale), auto (lockstep unless the run is paced)", choices=("auto", "lockstep", "deadline")),
+    "reply_timeout_s": Key("float", 10.0, "lock-step: the longest wait for one reading, s (then the run aborts "
+                           "naming the target)", 0.0, 3600.0, lo_open=True),
     "design": Key("str", "auto", "model a model-based compensator is designed on: auto (the registered plant the "
                   "target names, built here from this configuration, never stepped), none, or a registered plant",
                   validate=_design_key),

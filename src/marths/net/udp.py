@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from ..blocks import Monitor, Signals
-from ..errors import ConfigError
+from ..errors import ConfigError, InterlockError
 from .options import NETWORK_KEYS, parse_target, with_target
 from .server import TargetServer
 # the protocol's names, re-exported: this module always had them
@@ -54,6 +54,11 @@ class NetworkPlant:
     reports ``("stale-data", reason)``, which the loop's plant-health interlock acts on (hold by default). A reading
     whose status says the target's own interlock tripped makes :meth:`health` report ``target-interlock``.
 
+    Lock-step (``lockstep = True``: what an unpaced run builds, ``[plant.network] wait``): each reading is awaited,
+    the command sent again (the same seq) while none comes, up to ``reply_timeout_s``; then the step raises
+    :class:`~marths.errors.InterlockError` naming the target (the run aborts, keeping its samples). Never a stale
+    sample: the run is a function of its configuration and seed alone, however busy the machines are.
+
     ``monitors()`` offers the channel ``network`` (per sample: round-trip time in us, NaN when stale; consecutive
     stale samples; the target's status word); :meth:`report` the run's loss, lateness and round-trip figures.
     """
@@ -61,7 +66,8 @@ class NetworkPlant:
     remote = True          # its DAQ model and injected faults are applied where it runs, on the target
 
     def __init__(self, target: str = f"127.0.0.1:{DEFAULT_PORT}", timeout_ms: float | None = None,
-                 stale_limit: int = 10, hello_timeout_s: float = 2.0, design_source=None, log=None):
+                 stale_limit: int = 10, hello_timeout_s: float = 60.0, design_source=None, log=None, *,
+                 lockstep: bool = False, reply_timeout_s: float = 10.0):
         self.host, self.port = parse_target(target)
         self.target = f"{self.host}:{self.port}"
         self._timeout_ms = timeout_ms
@@ -71,6 +77,10 @@ class NetworkPlant:
             raise ConfigError(f"plant.network.stale_limit = {stale_limit} is out of range [1, 1e+06]")
         self.stale_limit = int(stale_limit)
         self.hello_timeout_s = float(hello_timeout_s)
+        self.lockstep = bool(lockstep)
+        if not (math.isfinite(reply_timeout_s) and reply_timeout_s > 0):
+            raise ConfigError(f"plant.network.reply_timeout_s = {reply_timeout_s:g} is out of range (0, 3600]")
+        self._reply_ns = int(1e9 * float(reply_timeout_s))
         self._design_source = design_source
         self._design = None
         self._log = log or (lambda s: (sys.stderr.write(s.rstrip("\n") + "\n"), sys.stderr.flush()))
@@ -197,6 +207,7 @@ class NetworkPlant:
         self.sent = self.fresh = self.late = self.malformed = self.refused = self.not_sent = 0
         self.stale = 0
         self.stale_run = self.max_stale_run = 0
+        self.resent = self.repeated = 0
         self.saturated = 0
         self._target_reason = ""
         self._messages = []
@@ -226,44 +237,83 @@ class NetworkPlant:
         self._hello()
 
     def step(self, q: np.ndarray) -> None:
-        """Send the commands of the next sample; wait for their reading at most the time-out (else: stale)."""
+        """Send the commands of the next sample; then, lock-step (unpaced), wait for their reading, resending the
+        command while none comes, up to ``reply_timeout_s`` (then :class:`~marths.errors.InterlockError`); paced,
+        wait at most the time-out (else: stale)."""
         self._seq += 1
         seq = self._seq
         cv = self._cvals
         cv[:] = q
         mon = self._monitor
-        clock = time.perf_counter_ns
-        sock, rx = self.sock, self._rx
         if not np.isfinite(cv).all():         # never on the wire; the setup's inverse refuses it before
             self.not_sent += 1
             self._note(f"command seq {seq} not sent: non-finite {first_nonfinite(cv, list(self.actuators.names))}")
             self._stale(mon)
             return
-        t0 = clock()
+        t0 = time.perf_counter_ns()
         pack_header(self._cmd, COMMAND, self.session, seq, t0)
+        if not self._send(seq):
+            self._stale(mon)
+            return
+        if not self.lockstep:
+            if self._receive(seq, t0, t0 + self._timeout_ns, mon) != "fresh":
+                self._stale(mon)
+            return
+        self._await(seq, t0, mon)
+
+    def _send(self, seq: int) -> bool:
         try:
-            sock.send(self._cmd)
+            self.sock.send(self._cmd)
             self.sent += 1
+            return True
         except OSError as exc:
             self._note(f"command seq {seq} not sent ({exc.strerror or exc})")
             self.not_sent += 1
-            self._stale(mon)
-            return
-        deadline = t0 + self._timeout_ns
+            return False
+
+    def _await(self, seq: int, t0: int, mon) -> None:
+        """Lock-step: the reading of ``seq`` or nothing. The command is sent again (the same seq: the target answers
+        a repeated command with the reading it gave, without stepping its plant) after the time-out (``timeout_ms``,
+        default one loop step), then after twice as long each time (at most 1 s apart: about ten resends in the
+        first second), until ``reply_timeout_s`` has passed since the first send."""
+        end = t0 + self._reply_ns
+        wait = max(self._timeout_ns, 100_000)
+        while True:
+            now = time.perf_counter_ns()
+            got = self._receive(seq, t0, min(end, now + wait), mon)
+            if got == "fresh":
+                return
+            if got == "refused":
+                raise InterlockError(f"the network target {self.target} refused command seq {seq}: "
+                                     f"{self._messages[-1] if self._messages else 'an error reply'}")
+            if time.perf_counter_ns() >= end:
+                raise InterlockError(
+                    f"no reading from the network target {self.target} for command seq {seq} within "
+                    f"{self._reply_ns / 1e9:g} s (plant.network.reply_timeout_s; an unpaced run waits for every "
+                    f"reading: {self.resent} commands resent so far)")
+            self.resent += 1
+            self._send(seq)
+            wait = min(2 * wait, 1_000_000_000)
+
+    def _receive(self, seq: int, t0: int, deadline: int, mon) -> str:
+        """Wait until ``deadline`` (perf_counter ns) for the reading of ``seq``: "fresh" (taken in), "refused" (the
+        target answered it with an error) or "timeout"."""
+        clock = time.perf_counter_ns
+        sock, rx = self.sock, self._rx
         size = self._reading_size
         while True:
             left = deadline - clock()
             if left <= 0:
-                break
+                return "timeout"
             sock.settimeout(left / 1e9)
             try:
                 n = sock.recv_into(rx)
             except socket.timeout:
-                break
+                return "timeout"
             except ConnectionRefusedError:   # nothing listens there (any more): the reading is lost
                 continue
             except OSError:
-                break
+                return "timeout"
             now = clock()
             if n == size:
                 magic, version, typ, _f, sess, rseq, _t = HEADER.unpack_from(rx, 0)
@@ -275,16 +325,18 @@ class NetworkPlant:
                             self.malformed += 1
                             self._note(f"refused the reading of seq {seq}: non-finite "
                                        f"{first_nonfinite(vals, self._names)}")
-                            break
+                            return "refused" if self.lockstep else "timeout"
                         self._readings[:] = vals
                         self._fresh(now - t0, status, mon)
-                        return
+                        return "fresh"
                     if rseq < seq:
-                        self._late(now - echo if 0 < now - echo < 10**11 else 0)
+                        if self.lockstep:
+                            self.repeated += 1        # an answer to a command sent again: already taken in
+                        else:
+                            self._late(now - echo if 0 < now - echo < 10**11 else 0)
                         continue
             if self._other(n, seq):
-                break
-        self._stale(mon)
+                return "refused"
 
     def _fresh(self, rtt_ns: int, status: int, mon) -> None:
         self.fresh += 1
@@ -355,7 +407,7 @@ class NetworkPlant:
         return None
 
     def lost_so_far(self) -> int:
-        return max(0, self.sent - self.fresh - self.late - self.refused)
+        return max(0, self.sent - self.fresh - self.late - self.repeated - self.refused)
 
     def monitors(self) -> dict:
         return {"network": Monitor(self._monitor, Signals(("rtt", "stale", "status"), ("us", "", "")),
@@ -377,7 +429,8 @@ class NetworkPlant:
                 "stale_limit": self.stale_limit, "samples": samples, "sent": self.sent, "fresh": self.fresh,
                 "stale": self.stale, "lost": self.lost_so_far(), "late": self.late, "malformed": self.malformed,
                 "refused_by_target": self.refused, "not_sent": self.not_sent, "saturated": self.saturated,
-                "max_consecutive_stale": self.max_stale_run,
+                "max_consecutive_stale": self.max_stale_run, "lockstep": self.lockstep, "resent": self.resent,
+                "repeated": self.repeated, "reply_timeout_s": self._reply_ns / 1e9,
                 "loss_pct": 100.0 * self.lost_so_far() / self.sent if self.sent else 0.0,
                 "late_pct": 100.0 * self.late / self.sent if self.sent else 0.0,
                 "rtt_us_median": pct(rtt, 50), "rtt_us_p99": pct(rtt, 99),
@@ -401,6 +454,9 @@ class NetworkPlant:
                 if n == self._reading_size:
                     magic, version, typ, _f, sess, rseq, _t = HEADER.unpack_from(rx, 0)
                     if magic == MAGIC and typ == READING and sess == self.session and rseq <= self._seq:
+                        if self.lockstep:
+                            self.repeated += 1
+                            continue
                         echo = READING_BODY.unpack_from(rx, HEADER.size)[0]
                         d = time.perf_counter_ns() - echo
                         self._late(d if 0 < d < 10**11 else 0)
