@@ -390,11 +390,13 @@ def test_selectable_by_name_and_runs(case, uniaxial_none):
     assert res.metrics["x"]["nrmse_pct"] < 1.5 < uniaxial_none.metrics["x"]["nrmse_pct"]
     if name == "adaptive-delay":
         # the estimate meets the plant's phase delay at 1-2 Hz (python-control: 24.96 ms at 1 Hz, 24.63 at 2 Hz);
-        # measured 25.11 ms (ahmadizadeh), 23.73 ms (darby, still converging after 2 s)
+        # measured 23.72 ms (ahmadizadeh: its gain kept within the delayed update's stability bound, still
+        # converging after 2 s; 25.11 ms at the uncapped G = 0.1, which is unstable on the Chapter 7 test), 23.73 ms
+        # (darby, still converging after 2 s)
         G = ct.tf([2.18384863e13], [29.13, 12590.60145864, 8421777.184035512, 2328489794.427235,
                                     543546586564.9324, 21675605752000.0])
         lag = -np.angle(G(1j * W1)) / W1
-        assert abs(comp.delay_estimate[0] - lag) < (0.001 if RUNS[case]["estimator"] == "ahmadizadeh" else 0.003)
+        assert abs(comp.delay_estimate[0] - lag) < 0.003
     else:
         sys = comp.lti()
         assert sys.ninputs == 2 and sys.noutputs == 1 and sys.dt == cfg["loop"]["dt"]
@@ -467,3 +469,21 @@ def test_a_long_fir_is_not_embedded_whole_in_the_record(tmp_path):
     with h5py.File(r.output) as f:
         g = f["compensator"]
         assert len(g.keys()) == 0 and g.attrs["states"] > EMBED_MAX_STATES
+
+
+def test_adaptive_delay_finishes_the_chapter7_test_with_the_plants_delay():
+    """The thesis test with adaptive-delay (Ahmadizadeh, G = 0.1): the estimate settles at the plant's phase delay
+    (python-control on the identified Cartesian plant: 18.13 ms at 1 Hz, 18.12-18.21 ms over 0.5-2 Hz) and no
+    interlock trips. Measured: 17.88 ms, NPAE 4.09 % (none: 23.20 %); before the gain was kept within the delayed
+    update's stability bound the estimate ran to 44 ms and the commands past 350 mm/s at 2.4 s."""
+    import marths
+    from marths.assembly.builtins import design_model
+    from marths.control import design
+
+    res = marths.run(None, {"compensation": {"mode": "adaptive-delay"}}, write=False)
+    assert res.summary["executive"]["interlock"] == "" and not res.aborted
+    assert res.summary["metrics"]["ux"]["npae_pct"] < 0.3 * 23.2
+    P = design.setup_plant(res.blocks.setup, design_model(res.blocks.plant), 1e-3)
+    g = P.freqresp([1.0])[0][0, 0]
+    lag = -np.angle(g) / (2 * np.pi)
+    assert abs(res.blocks.compensator.delay_estimate[0] - lag) < 1e-3

@@ -435,7 +435,9 @@ def add_compare_command(sub) -> None:
                           description="Run each compensator on one test (the Chapter 7 test or a TOML file) and print "
                           "one table: NPAE, NRMSE, tracking indicator, FEI amplitude and phase, delay, peak "
                           "cross-talk, stable; the default three are the modes of thesis Tables 7.2/7.3, printed "
-                          "beside the thesis's figures where the scenario is the thesis's.")
+                          "beside the thesis's figures where the scenario is the thesis's.",
+                          epilog="exit status: 0 every compensator finished; 2 one or more runs were aborted (an "
+                          "interlock; the others still run and are reported) or refused; 1 bad input.")
     _scenario(cmp_)
     cmp_.add_argument("--compensators", metavar="A,B,C", help="registered compensators to compare, separated by "
                       "commas (default none,ff,ff+fb); their options come from the file's [compensation.<name>]")

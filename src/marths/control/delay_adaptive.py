@@ -49,7 +49,11 @@ def _adaptive_step(buf, st, coef, nterms, tau, tmax, dt, est, c1, c2, c3, rh, yh
                 if abs(dy) > c3[j]:
                     ra = (r[j] + rh[0, j] + rh[1, j]) / 3.0
                     ya = (y[j] + yh[0, j] + yh[1, j]) / 3.0
-                    tau[j] += 2.0 * c1[j] * dt * (ra - ya) / dy
+                    e = 2.0 * dt * (ra - ya) / dy      # the delay error, s: no larger than the largest delay
+                    # the update sees its own effect D = tau/dt samples later: x(k+1) = x(k) - G x(k-D) is
+                    # stable while G < 2 sin(pi/(2(2D+1))); the gain is kept within half of that
+                    g = math.sin(math.pi / (2.0 * (2.0 * tau[j] / dt + 1.0)))
+                    tau[j] += (c1[j] if c1[j] < g else g) * e
             if not tau[j] >= 0.0:          # also catches NaN
                 tau[j] = 0.0
             elif tau[j] > tmax[j]:
@@ -202,7 +206,10 @@ class AdaptiveDelayCompensation:
     tau_k = tau_{k-1} + 2 G dt (r_avg_k - y_avg_k)/(y_k - y_{k-2}), averages over the last three samples. Since
     (y_k - y_{k-2})/(2 dt) ~ y', the step is G times the delay error (r - y)/y': unit-free, G = 0.1 by default.
     The update is skipped while |y_k - y_{k-2}| <= ``min_change`` (DOF units), where the quotient is ~0/0 (turning
-    points, a target at rest) or dominated by noise.
+    points, a target at rest) or dominated by noise. The update sees its own effect D = tau/dt samples later, so the
+    estimate follows x(k+1) = x(k) - G x(k-D), stable while G < 2 sin(pi/(2(2D+1))): the gain used is
+    min(G, sin(pi/(2(2D+1)))), half that bound (0.042 at the Chapter 7 actuators' 18 ms, where the thesis's G = 0.1
+    made the estimate run to 44 ms and the commands past the actuators' 350 mm/s within 2.4 s).
 
     Parameters (each one number or one per DOF, the estimator's gains only with that estimator): ``order`` 1..4
     (default 3), ``delay_s`` the initial estimate (s, default 0), ``max_delay_s`` (s, (0, 1], default 0.05),
