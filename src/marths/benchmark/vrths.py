@@ -139,11 +139,31 @@ def record_name(record: str) -> str:
     return RECORDS.get(record.strip().lower(), record)
 
 
+#: the benchmark's noise sources: the package's own sequence (Simulink's Random Number block, seed 0 for both noise
+#: blocks), numpy draws of the same powers (``seed``), none; "default" is "simulink"
+NOISE_SOURCES = ("simulink", "numpy", "none")
+
+
+def noise_source(noise) -> str:
+    """``noise`` as a source name: True and "default" are "simulink", False is "none"."""
+    if noise is True or noise == "default":
+        return "simulink"
+    if noise is False:
+        return "none"
+    if noise not in NOISE_SOURCES:
+        raise ConfigError(f"noise = {noise!r} is not allowed (one of {', '.join(NOISE_SOURCES)}, default)")
+    return str(noise)
+
+
 def config(case: int = 1, *, plant: Plant | None = None, record: str = "elcentro", scale: float = SCALE,
-           compensation: dict | None = None, noise: bool = True, seed: int = 0, duration: float | None = None,
+           compensation: dict | None = None, noise="simulink", seed: int = 0, duration: float | None = None,
            output_dir: str = "marths_output") -> dict:
-    """The benchmark as a marths configuration (sections of keys, ready for :func:`marths.run`)."""
+    """The benchmark as a marths configuration (sections of keys, ready for :func:`marths.run`). ``noise``: the
+    source of the sensors' and load cell's band-limited white noise (:data:`NOISE_SOURCES`; "simulink": the
+    package's own sequence, sample k at step k, both blocks with ``seed``)."""
     plant = plant or Plant()
+    source = noise_source(noise)
+    noise = source != "none"
     M, K, C = case_matrices(case)
     num, den = plant.transfer_function()
     u = SI_TO_KN_MM
@@ -159,7 +179,7 @@ def config(case: int = 1, *, plant: Plant | None = None, record: str = "elcentro
         "plant": {"model": "lti", "lti": {"num": num, "den": den, "specimen_stiffness": [plant.k_e * u],
                                           "specimen_damping": [plant.c_e * u], "specimen_mass": [plant.m_e * u]}},
         "daq": {"command_lsb": q_mm, "sensor_lsb": q_mm, "sensor_noise_std": sd_x, "load_cell_noise_std": sd_f,
-                "load_cell_delay": 1},
+                "load_cell_delay": 1, "noise_source": "simulink" if source == "simulink" else "numpy"},
         "structure": {"model": "matrices", "integrator": "rk4", "mass_matrix": (M * u).tolist(),
                       "stiffness_matrix": (K * u).tolist(), "damping_matrix": (C * u).tolist(),
                       "interface_dofs": [0], "k_exp_matrix": [[plant.k_e * u]],
@@ -241,7 +261,7 @@ def _stats(values: list[float]) -> dict:
 
 
 def run_one(case: int = 1, *, plant: Plant | None = None, record: str = "elcentro", scale: float = SCALE,
-            compensation: dict | None = None, noise: bool = True, seed: int = 0, duration: float | None = None,
+            compensation: dict | None = None, noise="simulink", seed: int = 0, duration: float | None = None,
             output_dir: str = "marths_output", name: str | None = None, write: bool = False, figures: bool = True,
             overwrite: bool = False, progress=None, compensator=None) -> dict:
     """One benchmark run: the configuration's hybrid test, then the reference and J1-J9.
@@ -280,7 +300,7 @@ def run_one(case: int = 1, *, plant: Plant | None = None, record: str = "elcentr
 
 
 def run_benchmark(case: int = 1, *, record: str = "elcentro", scale: float = SCALE, compensation: dict | None = None,
-                  compensator: str = "sample", noise: bool = True, seed: int = 0, perturbed: int = 0,
+                  compensator: str = "sample", noise="simulink", seed: int = 0, perturbed: int = 0,
                   duration: float | None = None, output_dir: str = "marths_output", name: str | None = None,
                   write: bool = True, figures: bool = True, overwrite: bool = False, progress=None,
                   plant_progress=None) -> dict:
@@ -311,8 +331,10 @@ def run_benchmark(case: int = 1, *, record: str = "elcentro", scale: float = SCA
         designed = nominal["result"].blocks.compensator     # designed for the nominal plant, as a lab would
         runs = []
         for i, p in enumerate(plants):
+            # the package runs every plant on the same noise (its blocks' seed); numpy draws one per plant
+            noise_seed = seed if noise_source(noise) == "simulink" else seed + 1 + i
             r = run_one(case, plant=p, record=record, scale=scale, compensation=compensation, noise=noise,
-                        seed=seed + 1 + i, duration=duration, write=False, compensator=copy.deepcopy(designed))
+                        seed=noise_seed, duration=duration, write=False, compensator=copy.deepcopy(designed))
             runs.append(r)
             if plant_progress is not None:
                 plant_progress(i + 1, perturbed)

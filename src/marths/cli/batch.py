@@ -73,7 +73,8 @@ def cmd_benchmark(args) -> int:
     pct = f"{100 * scale:g}".replace(".", "p")
     head = f"vrths_case{case}" if name == "vrths" else "marths_bmk"
     stem = args.name or f"{head}_{Path(bm.record_name(record)).stem}_{pct}pct_{Path(label).stem}"
-    kw = dict(record=record, scale=scale, compensation=comp, compensator=label, noise=args.noise != "none",
+    noise = ("simulink" if args.noise == "default" else args.noise) if name == "vrths" else args.noise != "none"
+    kw = dict(record=record, scale=scale, compensation=comp, compensator=label, noise=noise,
               seed=args.seed or 0, perturbed=args.perturbed, duration=args.duration,
               output_dir=args.output or "marths_output", name=stem, figures=not args.no_figures,
               overwrite=args.overwrite, progress=_Progress(1.0 / fs, enabled=not args.quiet),
@@ -81,7 +82,7 @@ def cmd_benchmark(args) -> int:
     res = bm.run_benchmark(case, **kw) if name == "vrths" else bm.run_benchmark(**kw)
     files = [res["output"], *res["figures"]]
     cfg = {"benchmark": name, "case": case, "record": res["record"], "scale": scale, "compensator": label,
-           "noise": args.noise, "seed": args.seed or 0, "dt": 1.0 / fs}
+           "noise": "simulink" if args.noise == "default" else args.noise, "seed": args.seed or 0, "dt": 1.0 / fs}
     if args.json:
         keep = {k: v for k, v in res.items() if k not in ("output", "figures")}
         _emit("benchmark", keep, output=res["output"], files=files, config=cfg, passed=res["stable"])
@@ -175,8 +176,11 @@ def add_benchmark_command(sub) -> None:
     bm.add_argument("--compensator", help="vrths: sample (its PI + phase lead, default); marths: ff (default; its "
                     "sample controller is not public); or none, a registered compensator (lti, ff+fb, mcs, ...), or "
                     "a TOML file with a [compensation] section")
-    bm.add_argument("--noise", choices=("default", "none"), default="default", help="the DAQ's sensor and "
-                    "load-cell noise (default: the package's powers)")
+    bm.add_argument("--noise", choices=("simulink", "default", "numpy", "none"), default="simulink",
+                    help="the DAQ's sensor and load-cell noise at the package's powers: simulink (default; vrths: the "
+                    "package's own sequence, Simulink's Random Number block with seed 0 for both noise blocks), "
+                    "numpy (other draws, --seed S), none; default is simulink (the multi-axial benchmark draws "
+                    "its own noise for simulink, default and numpy)")
     bm.add_argument("--seed", type=int, help="seed of the noise and of the perturbed plants (default 0)")
     bm.add_argument("--perturbed", type=int, default=0, help="also run N plants drawn from the benchmark's "
                     "parametric uncertainty and give each criterion's mean and max")

@@ -53,11 +53,14 @@ from numba import njit
 from ..blocks import Preparable
 from ..keys import Key, check_options
 from ..errors import ConfigError, InterlockError
+from .simulink_random import SimulinkStream
 from .wrapper import PlantWrapper, require_plant
 
 __all__ = ["Channels", "DAQPlant", "DAQ_KEYS", "DAQ_MODEL", "daq_from_options", "daq_enabled", "GROUPS"]
 
 _CHUNK = 4096
+#: the generators of the Gaussian noise (``[daq] noise_source``)
+NOISE_SOURCES = ("numpy", "simulink")
 #: reading groups: (attribute of the plant, declaration attribute, option prefix, words)
 GROUPS = (("lvdt", "actuators", "lvdt", "LVDT channels"), ("sensors", "sensor_channels", "sensor", "sensor channels"),
           ("load_cells", "load_cell_channels", "load_cell", "load-cell channels"))
@@ -285,13 +288,17 @@ class DAQPlant(PlantWrapper):
         The converter of each group (None: ideal, no noise, no delay).
     seed : int
         Seed of the Gaussian noise.
+    noise_source : str
+        ``"numpy"`` (each group its own stream spawned from the seed) or ``"simulink"`` (Simulink's Random Number
+        block, :mod:`marths.plant.simulink_random`: channel c of every group takes the sequence of seed + c, so the
+        groups share one sequence as the vRTHS package's two noise blocks with the same seed do).
     where : str
         Prefix of the keys named in messages (``"daq."`` from the option table).
     """
 
     def __init__(self, inner, *, command: Channels | None = None, lvdt: Channels | None = None,
                  sensors: Channels | None = None, load_cells: Channels | None = None, seed: int = 0,
-                 where: str = ""):
+                 noise_source: str = "numpy", where: str = ""):
         require_plant(inner, where.rstrip('.') or 'the DAQ')
         self.inner = inner
         self.dt = float(inner.dt)
@@ -299,6 +306,10 @@ class DAQPlant(PlantWrapper):
         self.sensor_channels = inner.sensor_channels
         self.load_cell_channels = inner.load_cell_channels
         self.seed = int(seed)
+        if noise_source not in NOISE_SOURCES:
+            raise ConfigError(f"{where}noise_source = {noise_source!r} is not allowed (one of "
+                              f"{', '.join(NOISE_SOURCES)})")
+        self.noise_source = noise_source
         self.where = where
         n_act = len(inner.actuators)
         prefix = {"command": "command_", "lvdt": "lvdt_", "sensors": "sensor_", "load_cells": "load_cell_"} \
@@ -324,6 +335,7 @@ class DAQPlant(PlantWrapper):
         self._chunk = _CHUNK
         self._noise = np.zeros((_CHUNK, ntot))
         self._tmp = [np.zeros((_CHUNK, g.n)) if g.gaussian else None for g in self._groups]
+        self._col = np.zeros(_CHUNK)
         self._q = np.zeros(n_act)
         self._out = np.zeros(ntot)
         self.lvdt = self._out[self._slices[0]]
@@ -344,6 +356,7 @@ class DAQPlant(PlantWrapper):
             self._chunk = rows
             self._noise = np.zeros((rows, self._noise.shape[1]))
             self._tmp = [np.zeros((rows, g.n)) if g.gaussian else None for g in self._groups]
+            self._col = np.zeros(rows)
         if isinstance(self.inner, Preparable):
             self.inner.prepare(n_steps)
 
@@ -354,7 +367,13 @@ class DAQPlant(PlantWrapper):
                 v = _fill_sequence(g.sequence, self._sample, self._noise, sl.start, g.cycle)
                 self._valid = min(self._valid, v)
             elif tmp is not None:
-                rng.standard_normal(out=tmp)
+                if self.noise_source == "simulink":
+                    col = self._col[:tmp.shape[0]]
+                    for c, stream in enumerate(self._streams[id(g)]):
+                        stream.fill(col)
+                        tmp[:, c] = col
+                else:
+                    rng.standard_normal(out=tmp)
                 np.multiply(tmp, g.sigma, out=self._noise[:, sl])
         self._row = 0
 
@@ -364,6 +383,8 @@ class DAQPlant(PlantWrapper):
         """Reset the inner plant, the delay lines and the noise (re-seeded); take the first reading."""
         ss = np.random.SeedSequence(self.seed)
         self._rngs = [np.random.default_rng(s) for s in ss.spawn(len(GROUPS))]
+        if self.noise_source == "simulink":
+            self._streams = {id(g): [SimulinkStream(self.seed + c) for c in range(g.n)] for g in self._groups}
         self._noise[:] = 0.0
         self._sample = 0
         self._refill()
@@ -479,6 +500,9 @@ DAQ_KEYS: dict[str, Key] = {
     **_group_keys("load_cell", "load cells (A/D); load_cell_delay = 1 is the one-sample force-feedback delay", True),
     "noise_cycle": Key("bool", True, "cycle a noise sequence shorter than the run (false: stop the run when it ends)"),
     "seed": Key("int", None, "seed of the DAQ noise (default: loop.seed)", 0, 2**32 - 1, optional=True),
+    "noise_source": Key("str", "numpy", "the Gaussian noise's generator: numpy (a stream per group spawned from the "
+                        "seed) or simulink (Simulink's Random Number block: channel c of every group takes the "
+                        "sequence of seed + c, as the vRTHS benchmark's package does)", choices=("numpy", "simulink")),
 }
 
 
@@ -496,7 +520,7 @@ def daq_from_options(inner, options: dict, seed: int = 0) -> DAQPlant:
                       noise_sequence=opts[f"{prefix}_noise_file"])
         groups[attr] = Channels(**kw)
     s = opts["seed"] if opts["seed"] is not None else seed
-    return DAQPlant(inner, seed=s, where="daq.", **groups)
+    return DAQPlant(inner, seed=s, noise_source=opts["noise_source"], where="daq.", **groups)
 
 
 def daq_enabled(cfg: dict) -> bool:

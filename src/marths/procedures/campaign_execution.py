@@ -74,10 +74,13 @@ def _execute_benchmark(t: dict) -> dict:
     a = dict(t["args"])
     kind = t["kind"]
     comp = _benchmark_compensation(kind, a["compensator"])
-    common = dict(record=a["record"], scale=float(a["scale"]), compensation=comp, noise=bool(a["noise"]),
+    noise = a["noise"]
+    on = noise not in (False, "none")
+    common = dict(record=a["record"], scale=float(a["scale"]), compensation=comp, noise=on,
                   seed=int(a["seed"]), duration=a["duration"], output_dir=t["dir"], name=t["stem"], write=True,
                   figures=False, overwrite=True)
-    if kind == "vrths":
+    if kind == "vrths":     # a campaign's noise is drawn per run (numpy, the run's seed) unless it names a source
+        common["noise"] = noise if isinstance(noise, str) else ("numpy" if on else "none")
         from ..benchmark import vrths
 
         vplant = vrths.Plant(**{k: v for k, v in t["plant"].items() if k in VRTHS_PARAMS})
