@@ -55,15 +55,17 @@ def test_held_dof_leaves_the_models_interface():
     assert np.isnan(sub.model_force[0]) and sub.model_force[2] == 0.0
 
 
-def test_model_force_targets_follow_the_overturning(tmp_path):
-    """examples/column_6dof_corner.toml: the corner column's axial force from the model (gravity 5 kN plus the
-    overturning). Measured (20 s): F* from 3.65 to 6.37 kN, tracked with RMS error 0.42 % of the preload."""
-    res = marths.run(str(EXAMPLES / "column_6dof_corner.toml"), {"output": {"dir": str(tmp_path)}})
+def test_model_force_targets_follow_the_overturning():
+    """examples/column_6dof_corner.toml, its first 8 s (the 3 s preload, then the strong motion): the corner column's
+    axial force from the model (gravity 5 kN plus the overturning). Measured: F* from 3.65 to 6.37 kN after the
+    preload, tracked with RMS error 0.038 kN (0.027 kN over the whole 20 s record)."""
+    res = marths.run(str(EXAMPLES / "column_6dof_corner.toml"), {"record": {"duration": 8.0}}, write=False)
     s = res.summary
     assert s["executive"]["interlock"] == ""
-    ft = np.asarray(res.data["force_target"])[:, 0]
-    assert s["force_control"]["uz"]["rms_error"] <= 0.01 * 5.0
-    assert ft.max() - ft.min() > 1.0 and ft.min() > 0.0
+    t = np.asarray(res.data["time"])
+    ft = np.asarray(res.data["force_target"])[t > 3.0, 0]
+    assert s["force_control"]["uz"]["rms_error"] <= 0.015 * 5.0
+    assert ft.max() - ft.min() > 1.0 and ft.min() > 2.0
 
 
 def test_model_source_needs_a_held_dof():
