@@ -487,3 +487,30 @@ def test_adaptive_delay_finishes_the_chapter7_test_with_the_plants_delay():
     g = P.freqresp([1.0])[0][0, 0]
     lag = -np.angle(g) / (2 * np.pi)
     assert abs(res.blocks.compensator.delay_estimate[0] - lag) < 1e-3
+
+
+def test_compare_reports_a_compensator_that_refuses_the_test_and_runs_the_others(tmp_path, capsys):
+    """A compensator whose factory refuses the setup (one line, ConfigError) is reported as refused in
+    `marths compare`, not as a run; the others run; exit 2 (marths compare --help)."""
+    import json
+
+    import marths
+    from marths import registry
+    from marths.cli.parser import main
+    from marths.errors import ConfigError
+
+    def refuser(options, ctx):
+        raise ConfigError("refuser: this compensator serves one-actuator setups only")
+
+    registry.register("compensator", "refuser", refuser, doc="refuses every platform test")
+    try:
+        rc = main(["compare", "--compensators", "none,refuser", "--duration", "0.3", "--json", "-q", "--no-figures",
+                   "--output", str(tmp_path)])
+    finally:
+        registry.unregister("compensator", "refuser")
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 2
+    assert out["compensators"]["refuser"]["refused"] is True
+    assert "one-actuator setups only" in out["compensators"]["refuser"]["reason"]
+    assert out["compensators"]["none"]["npae_pct"] > 0 and "refuser" not in out
+    assert marths.registry.names("compensator").count("refuser") == 0

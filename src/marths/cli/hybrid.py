@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from .._version import __version__
+from ..errors import ConfigError
 from ..metrics.thesis import THESIS_TABLE_7_2, THESIS_TABLE_7_3
 from .common import (STRATEGY, _announce_compile, _banner, _emit, _fmt, _notes, _overrides, _Progress, _registry,
                      _run_timing, _say, _scale_text, _scenario, _writes)
@@ -151,14 +152,18 @@ def cmd_compare(args) -> int:
     base.get("output", {}).pop("name", None)
     modes = _compensator_list(args.compensators)
     source = _compare_source(args, base)
-    results = _run_compensators(args, source, base, modes)
+    results, refused = _run_compensators(args, source, base, modes)
+    modes = [m for m in modes if m in results]
     first = results[modes[0]]
     active = [k for k in first.summary["metrics"] if k != "crosstalk_peak"]
     dofs = first.blocks.setup.dofs
     dof = active[0] if active else dofs.names[0]
     table = {m: _compare_row(r, dof) for m, r in results.items()}
+    table.update({m: {"npae_pct": None, "nrmse_pct": None, "delay_ms": None, "fei_amplitude": None,
+                      "fei_phase_deg": None, "stable": False, "refused": True, "reason": why}
+                  for m, why in refused.items()})
     fig = _compare_figure(args, results, modes, dof, dofs)
-    aborted = any(r.aborted for r in results.values())
+    aborted = any(r.aborted for r in results.values()) or bool(refused)
     if args.json:
         out = {m: r.summary for m, r in results.items()}
         out["compensators"] = table
@@ -169,6 +174,8 @@ def cmd_compare(args) -> int:
               timing={m: r.summary["timing"] for m, r in results.items()})
         return 2 if aborted else 0
     _print_comparison(results, table, dof, fig)
+    for m, why in refused.items():
+        print(f"  {m}: refused ({why})")
     return 2 if aborted else 0
 
 
@@ -194,7 +201,7 @@ def _run_compensators(args, source, base: dict, modes: list[str]) -> dict:
     from ..config import load_config
     from ..procedures.hybrid_test import run
 
-    results = {}
+    results, refused = {}, {}
     for mode in modes:
         o = {sec: dict(v) for sec, v in base.items()}
         o.setdefault("compensation", {})["mode"] = mode
@@ -204,8 +211,14 @@ def _run_compensators(args, source, base: dict, modes: list[str]) -> dict:
         _notes(args)
         _announce_compile(args)
         _say(args, _banner(cfg, mode))
-        results[mode] = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
-    return results
+        try:
+            results[mode] = run(cfg, progress=_Progress(cfg["loop"]["dt"], enabled=not args.quiet))
+        except ConfigError as exc:      # the compensator refused this test at assembly: reported, the others run
+            refused[mode] = str(exc)
+            _say(args, f"{mode}: refused: {exc}")
+    if not results:                     # nothing could be built: the test itself is bad input
+        raise ConfigError(next(iter(refused.values())))
+    return results, refused
 
 
 def _compare_figure(args, results: dict, modes: list[str], dof: str, dofs):
