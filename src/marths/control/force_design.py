@@ -30,9 +30,9 @@ def _closed_loop(P, C, K_rows: np.ndarray, iF: np.ndarray, g: float) -> np.ndarr
     n = Cp.shape[0]
     nf = len(iF)
     Dc = np.asarray(C[3], float).reshape(-1, 2 * n)
-    nc = int(np.asarray(C[0]).size ** 0.5)
+    Bc = np.asarray(C[1], float).reshape(-1, 2 * n)          # (states, 2n): a static compensator has none
+    nc = Bc.shape[0]
     Ac = np.asarray(C[0], float).reshape(nc, nc)
-    Bc = np.asarray(C[1], float).reshape(nc, 2 * n)
     Cc = np.asarray(C[2], float).reshape(Dc.shape[0], nc)
     if np.any(Dp != 0):
         raise ValueError("the plant model must be strictly proper (the measurement of step k does not see its command)")

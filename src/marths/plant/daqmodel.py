@@ -277,6 +277,22 @@ def _fill_sequence(seq, start, noise, col0, cycle):
     return valid
 
 
+class _SimulinkColumns:
+    """numpy's ``standard_normal(out=...)`` for Simulink's sequences: column c of ``out`` continues the sequence of
+    seed + c (:class:`~marths.plant.simulink_random.SimulinkStream`)."""
+
+    def __init__(self, seed: int, n: int):
+        self._streams = [SimulinkStream(seed + c) for c in range(n)]
+        self._col = np.zeros(0)
+
+    def standard_normal(self, out: np.ndarray) -> None:
+        if self._col.shape[0] != out.shape[0]:
+            self._col = np.zeros(out.shape[0])
+        for c, stream in enumerate(self._streams):
+            stream.fill(self._col)
+            out[:, c] = self._col
+
+
 class DAQPlant(PlantWrapper):
     """A DAQ model around any plant (module docstring).
 
@@ -335,7 +351,6 @@ class DAQPlant(PlantWrapper):
         self._chunk = _CHUNK
         self._noise = np.zeros((_CHUNK, ntot))
         self._tmp = [np.zeros((_CHUNK, g.n)) if g.gaussian else None for g in self._groups]
-        self._col = np.zeros(_CHUNK)
         self._q = np.zeros(n_act)
         self._out = np.zeros(ntot)
         self.lvdt = self._out[self._slices[0]]
@@ -356,7 +371,6 @@ class DAQPlant(PlantWrapper):
             self._chunk = rows
             self._noise = np.zeros((rows, self._noise.shape[1]))
             self._tmp = [np.zeros((rows, g.n)) if g.gaussian else None for g in self._groups]
-            self._col = np.zeros(rows)
         if isinstance(self.inner, Preparable):
             self.inner.prepare(n_steps)
 
@@ -367,13 +381,7 @@ class DAQPlant(PlantWrapper):
                 v = _fill_sequence(g.sequence, self._sample, self._noise, sl.start, g.cycle)
                 self._valid = min(self._valid, v)
             elif tmp is not None:
-                if self.noise_source == "simulink":
-                    col = self._col[:tmp.shape[0]]
-                    for c, stream in enumerate(self._streams[id(g)]):
-                        stream.fill(col)
-                        tmp[:, c] = col
-                else:
-                    rng.standard_normal(out=tmp)
+                rng.standard_normal(out=tmp)
                 np.multiply(tmp, g.sigma, out=self._noise[:, sl])
         self._row = 0
 
@@ -384,7 +392,7 @@ class DAQPlant(PlantWrapper):
         ss = np.random.SeedSequence(self.seed)
         self._rngs = [np.random.default_rng(s) for s in ss.spawn(len(GROUPS))]
         if self.noise_source == "simulink":
-            self._streams = {id(g): [SimulinkStream(self.seed + c) for c in range(g.n)] for g in self._groups}
+            self._rngs = [_SimulinkColumns(self.seed, g.n) for g in self._groups]
         self._noise[:] = 0.0
         self._sample = 0
         self._refill()
